@@ -1,0 +1,476 @@
+"""Model and ModelBuilder: rigid polygons, walls, bond topology, contact options.
+
+The builder collects bodies on the host (numpy, float64) and ``finalize`` turns them into a
+static :class:`Model` on one Warp device. What never changes during a run lives here: body
+shapes (contour nodes and segments in the body frame), masses and inertias, which bodies are
+walls, the bond table, the grid layout and the contact-law constants. The dynamic part is the
+:class:`~gouge_warp.state.State`; what a scene drives is the :class:`~gouge_warp.state.Control`.
+
+Units: SI throughout (m, kg per metre of depth, s, N per metre of depth, Pa).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import warp as wp
+
+from .device import resolve_device
+from .errors import GeometryError
+from .kernels.types import types_for
+from .laws import ContactLaw
+
+DEFAULT_DENSITY = 2700.0  # kg/m^3 (quartz)
+
+
+def polygon_properties(vertices: np.ndarray) -> tuple[float, np.ndarray, float]:
+    """Signed area (m^2), centroid (m) and polar second moment about the centroid (m^4).
+
+    Exact for any simple polygon (shoelace sums); positive area means counter-clockwise.
+    """
+    x, y = vertices[:, 0], vertices[:, 1]
+    # work relative to the first vertex: round-off stays small far from the origin
+    x0, y0 = x[0], y[0]
+    x, y = x - x0, y - y0
+    xn, yn = np.roll(x, -1), np.roll(y, -1)
+    cross = x * yn - xn * y
+    area = 0.5 * cross.sum()
+    if area == 0.0:
+        return 0.0, np.array([x0, y0]), 0.0
+    cx = ((x + xn) * cross).sum() / (6.0 * area)
+    cy = ((y + yn) * cross).sum() / (6.0 * area)
+    ixx = ((y * y + y * yn + yn * yn) * cross).sum() / 12.0
+    iyy = ((x * x + x * xn + xn * xn) * cross).sum() / 12.0
+    j_origin = ixx + iyy
+    j_c = j_origin - area * (cx * cx + cy * cy)
+    return float(area), np.array([cx + x0, cy + y0]), float(j_c)
+
+
+def validate_polygon(vertices, name: str) -> np.ndarray:
+    """Return the vertices as an (n, 2) float64 array or raise GeometryError naming the body."""
+    v = np.asarray(vertices, dtype=np.float64)
+    if v.ndim != 2 or v.shape[1] != 2 or v.shape[0] < 3:
+        raise GeometryError(f"{name}: vertices must be an (n >= 3, 2) array, got shape {v.shape}")
+    if not np.all(np.isfinite(v)):
+        raise GeometryError(f"{name}: vertices contain NaN or inf")
+    if np.allclose(v[0], v[-1]) and v.shape[0] > 3:
+        v = v[:-1]  # a closing vertex repeating the first one is tolerated
+    edges = np.roll(v, -1, axis=0) - v
+    lengths = np.hypot(edges[:, 0], edges[:, 1])
+    scale = max(float(np.ptp(v[:, 0])), float(np.ptp(v[:, 1])), 1e-300)
+    if np.any(lengths <= 1e-9 * scale):
+        k = int(np.argmin(lengths))
+        raise GeometryError(f"{name}: duplicate consecutive vertices at index {k} (zero-length edge)")
+    area, _, _ = polygon_properties(v)
+    if abs(area) <= 1e-12 * scale * scale:
+        raise GeometryError(f"{name}: polygon has zero area")
+    if area < 0:
+        raise GeometryError(f"{name}: vertices are clockwise; give them counter-clockwise")
+    import shapely
+
+    poly = shapely.Polygon(v)
+    if not poly.is_valid:
+        raise GeometryError(f"{name}: polygon is not simple ({shapely.is_valid_reason(poly)})")
+    return v
+
+
+def _subdivide(vertices: np.ndarray, spacing: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """Contour nodes: the vertices plus evenly spaced nodes on edges longer than ``spacing``.
+
+    Returns (nodes, edge_of_node): edge_of_node[k] is the polygon edge the segment starting at
+    node k lies on.
+    """
+    nodes, edge_of = [], []
+    n = len(vertices)
+    for k in range(n):
+        p, q = vertices[k], vertices[(k + 1) % n]
+        m = 1 if not spacing else max(1, int(math.ceil(np.hypot(*(q - p)) / spacing - 1e-9)))
+        for j in range(m):
+            nodes.append(p + (q - p) * (j / m))
+            edge_of.append(k)
+    return np.array(nodes), np.array(edge_of, dtype=np.int64)
+
+
+@dataclass
+class BodySpec:
+    vertices: np.ndarray  # world coordinates at angle 0, CCW, m
+    density: float  # kg/m^3
+    velocity: tuple[float, float, float]  # vx, vy (m/s), omega (rad/s)
+    kinematic: bool
+    grain: int
+    name: str
+    motion: str = "dynamic"  # dynamic | fixed | velocity | servo
+    periodic_span: bool = False
+    open_edges: tuple[int, ...] = ()
+
+
+@dataclass(frozen=True)
+class ContactOptions:
+    """Numerical options of contact detection.
+
+    node_spacing: extra contour nodes on subgrain edges longer than this, m (None: vertices only).
+    wall_node_spacing: node spacing on walls, m (None: the median subgrain segment length), so that a
+        wall node's contact length is comparable with a subgrain's.
+    skin: broadphase skin, m (None: 0.25 x the median subgrain segment length).
+    contact_margin: free-contact detection distance beyond touching, m (None: 2 % of the median
+        subgrain segment length); bonded models add the largest bond opening.
+    slots_per_node: contact slots per node (partner bodies a node can touch at once).
+    cell_capacity: segments per grid cell (None: twice the initial maximum, at least 32).
+    """
+
+    node_spacing: float | None = None
+    wall_node_spacing: float | None = None
+    skin: float | None = None
+    contact_margin: float | None = None
+    slots_per_node: int = 4
+    cell_capacity: int | None = None
+
+    def __post_init__(self):
+        for name in ("node_spacing", "wall_node_spacing", "skin", "contact_margin"):
+            v = getattr(self, name)
+            if v is not None and not (np.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a positive length in m or None, got {v!r}")
+        if not (isinstance(self.slots_per_node, (int, np.integer)) and 1 <= self.slots_per_node <= 16):
+            raise ValueError(f"slots_per_node must be an integer in [1, 16], got {self.slots_per_node!r}")
+        if self.cell_capacity is not None and not (
+            isinstance(self.cell_capacity, (int, np.integer)) and 4 <= self.cell_capacity <= 4096
+        ):
+            raise ValueError(f"cell_capacity must be an integer in [4, 4096] or None, got {self.cell_capacity!r}")
+
+
+class ModelBuilder:
+    """Collects bodies, walls and bonds, then finalizes them into a :class:`Model`.
+
+    gravity: (gx, gy) in m/s^2 (off by default, as in every reference scene).
+    periodic_x: (x0, length) in m to make the domain periodic along x, else None.
+    """
+
+    def __init__(self, gravity=(0.0, 0.0), periodic_x: tuple[float, float] | None = None):
+        self.gravity = tuple(float(g) for g in gravity)
+        if len(self.gravity) != 2 or not all(np.isfinite(self.gravity)):
+            raise ValueError(f"gravity must be two finite numbers (m/s^2), got {gravity!r}")
+        if periodic_x is not None:
+            x0, length = float(periodic_x[0]), float(periodic_x[1])
+            if not (np.isfinite(x0) and np.isfinite(length) and length > 0):
+                raise ValueError(f"periodic_x must be (x0, length > 0) in m, got {periodic_x!r}")
+            periodic_x = (x0, length)
+        self.periodic_x = periodic_x
+        self.bodies: list[BodySpec] = []
+        self.bond_pairs: list[tuple[int, int]] = []
+        self.domain: tuple[float, float, float, float] | None = None
+
+    # -- bodies -----------------------------------------------------------------------------
+    def add_body(self, vertices, density: float = DEFAULT_DENSITY, velocity=(0.0, 0.0),
+                 angular_velocity: float = 0.0, grain: int = -1, name: str | None = None) -> int:
+        """Add a dynamic rigid polygon (world vertices, CCW, m); returns its body index."""
+        idx = len(self.bodies)
+        name = name or f"body {idx}"
+        if not (np.isfinite(density) and density > 0):
+            raise ValueError(f"density of {name} must be in (0, inf) kg/m^3, got {density!r}")
+        v = validate_polygon(vertices, name)
+        vel = (float(velocity[0]), float(velocity[1]), float(angular_velocity))
+        self.bodies.append(BodySpec(v, float(density), vel, False, int(grain), name))
+        return idx
+
+    def add_wall(self, vertices, motion: str = "fixed", velocity=(0.0, 0.0), angular_velocity: float = 0.0,
+                 name: str | None = None, periodic_span: bool = False, density: float = DEFAULT_DENSITY) -> int:
+        """Add a rigid wall (a kinematic polygon) and return its body index.
+
+        motion: "fixed", "velocity" (imposed velocity, see Control) or "servo" (force-driven
+        translational degrees of freedom, see Control.set_servo).
+        periodic_span: the wall spans the periodic period exactly; its two vertical end edges
+        at the seam are internal (the wall meets its own image) and take no part in contact.
+        """
+        idx = len(self.bodies)
+        name = name or f"wall {idx}"
+        if motion not in ("fixed", "velocity", "servo"):
+            raise ValueError(f"motion of {name} must be 'fixed', 'velocity' or 'servo', got {motion!r}")
+        v = validate_polygon(vertices, name)
+        open_edges: tuple[int, ...] = ()
+        if periodic_span:
+            if self.periodic_x is None:
+                raise ValueError(f"{name}: periodic_span needs a periodic model (periodic_x)")
+            span = float(np.ptp(v[:, 0]))
+            if not math.isclose(span, self.periodic_x[1], rel_tol=1e-9, abs_tol=1e-15):
+                raise GeometryError(f"{name}: periodic_span wall is {span:g} m wide, the period is {self.periodic_x[1]:g} m")
+            xmin, xmax = v[:, 0].min(), v[:, 0].max()
+            tol = 1e-9 * span
+            nxt = np.roll(v, -1, axis=0)
+            open_edges = tuple(
+                int(k) for k in range(len(v))
+                if (abs(v[k, 0] - xmin) < tol and abs(nxt[k, 0] - xmin) < tol)
+                or (abs(v[k, 0] - xmax) < tol and abs(nxt[k, 0] - xmax) < tol)
+            )
+        vel = (float(velocity[0]), float(velocity[1]), float(angular_velocity))
+        if motion == "fixed":
+            vel = (0.0, 0.0, 0.0)
+        self.bodies.append(BodySpec(v, float(density), vel, True, -1, name, motion, periodic_span, open_edges))
+        return idx
+
+    def add_bonds(self, pairs) -> None:
+        """Declare bonded pairs of dynamic bodies (i, j); contacts between them within gap_ini at
+        the start become intact bonds."""
+        p = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+        n = len(self.bodies)
+        for i, j in p:
+            if not (0 <= i < n and 0 <= j < n) or i == j:
+                raise ValueError(f"bond pair ({i}, {j}) must name two different existing bodies (0..{n - 1})")
+            if self.bodies[i].kinematic or self.bodies[j].kinematic:
+                raise ValueError(f"bond pair ({i}, {j}): walls cannot be bonded")
+            self.bond_pairs.append((int(min(i, j)), int(max(i, j))))
+
+    def set_domain(self, x0: float, y0: float, x1: float, y1: float) -> None:
+        """The region the bodies stay in during the run (m): it sizes the broadphase grid.
+        Bodies outside it still collide correctly, only more slowly."""
+        if not (x1 > x0 and y1 > y0):
+            raise ValueError(f"domain must have x1 > x0 and y1 > y0, got {(x0, y0, x1, y1)}")
+        self.domain = (float(x0), float(y0), float(x1), float(y1))
+
+    # -- finalize ---------------------------------------------------------------------------
+    def finalize(self, law: ContactLaw | None = None, device: str = "auto", precision: str = "float64",
+                 options: ContactOptions | None = None) -> "Model":
+        """Build the static Model on ``device`` ("cpu", "cuda", "cuda:N" or "auto").
+
+        precision: "float64" (default) or "float32" for every position, velocity and force.
+        """
+        types_for(precision)  # validates the name
+        law = law or ContactLaw()
+        options = options or ContactOptions()
+        if not self.bodies:
+            raise ValueError("the model has no bodies")
+        return Model._build(self, law, resolve_device(device), precision, options)
+
+
+class Model:
+    """Static description of a scene on one device (see module docstring).
+
+    Host copies (numpy) of everything static are kept for output and checks; device arrays
+    have the same names without the ``_np`` suffix.
+    """
+
+    @classmethod
+    def _build(cls, b: ModelBuilder, law: ContactLaw, device: str, precision: str, opt: ContactOptions) -> "Model":
+        m = cls()
+        T = types_for(precision)
+        m.device, m.precision, m.law, m.options = device, precision, law, opt
+        m.gravity = b.gravity
+        m.periodic = b.periodic_x is not None
+        m.period_x0, m.period = (b.periodic_x if m.periodic else (0.0, 1.0))
+        m.body_names = [s.name for s in b.bodies]
+        m.n_bodies = len(b.bodies)
+        kin = np.array([s.kinematic for s in b.bodies], dtype=np.int32)
+        m.body_kinematic_np = kin
+        m.body_motion = [s.motion for s in b.bodies]
+        m.body_grain_np = np.array([s.grain for s in b.bodies], dtype=np.int32)
+        m.n_dynamic = int((kin == 0).sum())
+
+        # mass properties and body-frame contours
+        mass = np.zeros(m.n_bodies)
+        inertia = np.zeros(m.n_bodies)
+        area = np.zeros(m.n_bodies)
+        q0 = np.zeros((m.n_bodies, 3))
+        qd0 = np.zeros((m.n_bodies, 3))
+        radius = np.zeros(m.n_bodies)
+        perimeter = np.zeros(m.n_bodies)
+        dyn_seg = []
+        for k, s in enumerate(b.bodies):
+            a, c, j = polygon_properties(s.vertices)
+            area[k], mass[k], inertia[k] = a, s.density * a, s.density * j
+            q0[k, :2] = c
+            qd0[k] = s.velocity
+            local = s.vertices - c
+            radius[k] = np.hypot(local[:, 0], local[:, 1]).max()
+            e = np.roll(local, -1, axis=0) - local
+            perimeter[k] = np.hypot(e[:, 0], e[:, 1]).sum()
+            if not s.kinematic:
+                dyn_seg.append(np.hypot(e[:, 0], e[:, 1]))
+        m.body_area_np, m.body_mass_np, m.body_inertia_np = area, mass, inertia
+        m.body_radius_np, m.body_perimeter_np = radius, perimeter
+        m.q0_np, m.qd0_np = q0, qd0
+        seg_all = np.concatenate(dyn_seg) if dyn_seg else np.concatenate(
+            [np.hypot(*(np.roll(s.vertices, -1, 0) - s.vertices).T) for s in b.bodies])
+        m.median_segment = float(np.median(seg_all))
+        dyn_size = np.sqrt(area[kin == 0]) if m.n_dynamic else np.sqrt(area)
+        m.median_size = float(np.median(dyn_size))
+        m.min_size = float(dyn_size.min())
+
+        if m.periodic:
+            for k, s in enumerate(b.bodies):
+                if not s.kinematic and 2.0 * radius[k] > 0.5 * m.period:
+                    raise GeometryError(
+                        f"{s.name}: a free body {2 * radius[k]:.3g} m across is larger than half the period "
+                        f"({m.period:.3g} m); minimum-image contacts need bodies smaller than period/2")
+
+        # contour nodes (vertices plus optional edge nodes)
+        wall_spacing = opt.wall_node_spacing or m.median_segment
+        nodes_local, node_body, seg_active, starts = [], [], [], [0]
+        for k, s in enumerate(b.bodies):
+            spacing = wall_spacing if s.kinematic else opt.node_spacing
+            pts, edge_of = _subdivide(s.vertices - q0[k, :2], spacing)
+            nodes_local.append(pts)
+            node_body.append(np.full(len(pts), k, dtype=np.int32))
+            seg_active.append(np.array([0 if e in s.open_edges else 1 for e in edge_of], dtype=np.int32))
+            starts.append(starts[-1] + len(pts))
+        node_local = np.concatenate(nodes_local)
+        m.node_body_np = np.concatenate(node_body)
+        m.seg_active_np = np.concatenate(seg_active)
+        m.body_node_start_np = np.array(starts, dtype=np.int32)
+        m.n_nodes = len(node_local)
+        idx = np.arange(m.n_nodes)
+        start_of = m.body_node_start_np[m.node_body_np]
+        count_of = np.diff(m.body_node_start_np)[m.node_body_np]
+        m.node_next_np = (start_of + (idx - start_of + 1) % count_of).astype(np.int32)
+        m.node_prev_np = (start_of + (idx - start_of - 1) % count_of).astype(np.int32)
+        m.node_local_np = node_local
+        e = node_local[m.node_next_np] - node_local
+        seg_len = np.hypot(e[:, 0], e[:, 1]) * m.seg_active_np
+        m.seg_length_np = seg_len
+        seg_n = np.stack([e[:, 1], -e[:, 0]], axis=1) / np.maximum(np.hypot(e[:, 0], e[:, 1]), 1e-300)[:, None]
+        seg_n *= m.seg_active_np[:, None]
+        vn = seg_n + seg_n[m.node_prev_np]
+        norm = np.hypot(vn[:, 0], vn[:, 1])
+        m.node_normal_local_np = vn / np.maximum(norm, 1e-300)[:, None]
+
+        # detection distances
+        m.contact_margin = opt.contact_margin or 0.02 * m.median_segment
+        m.skin = opt.skin or 0.25 * m.median_segment
+        m.detection = m.contact_margin + (law.gap_ini + law.bond_opening) * (1.05 if law.bonded else 0.0)
+        m.penetration_limit = max(0.25 * m.min_size, m.detection)
+        m.inflate = max(m.detection, m.penetration_limit) + m.skin
+        m.runaway_step = 0.1 * m.median_size
+        m.slots = int(opt.slots_per_node)
+
+        # grid layout
+        dyn_max_seg = float(seg_all.max())
+        h = dyn_max_seg + 2.0 * m.inflate
+        if b.domain is not None:
+            x0, y0, x1, y1 = b.domain
+        else:
+            allv = np.concatenate([s.vertices for s in b.bodies])
+            x0, y0 = allv.min(axis=0)
+            x1, y1 = allv.max(axis=0)
+            pad = 0.05 * max(x1 - x0, y1 - y0)
+            x0, y0, x1, y1 = x0 - pad, y0 - pad, x1 + pad, y1 + pad
+        if m.periodic:
+            nx = max(1, int(m.period // h))
+            h = m.period / nx
+            x0 = m.period_x0
+        else:
+            nx = max(1, int(math.ceil((x1 - x0) / h)))
+        ny = max(1, int(math.ceil((y1 - y0) / h)))
+        if nx * ny > 50_000_000:
+            raise ValueError(f"the broadphase grid would have {nx * ny} cells: the domain is too large for the "
+                             f"cell size {h:.3g} m (set a tighter domain with ModelBuilder.set_domain)")
+        m.grid_origin = (float(x0), float(y0))
+        m.cell_size, m.nx, m.ny = float(h), int(nx), int(ny)
+        m.n_cells = m.nx * m.ny
+
+        # critical time step: each body sees at most twice its perimeter of contact (two passes)
+        k_tot = 2.0 * law.k_max * perimeter
+        dyn = kin == 0
+        if m.n_dynamic:
+            dt_t = np.sqrt(mass[dyn] / k_tot[dyn])
+            dt_r = np.sqrt(inertia[dyn] / (k_tot[dyn] * radius[dyn] ** 2))
+            per_body = np.minimum(dt_t, dt_r)
+            j = int(np.argmin(per_body))
+            m.dt_critical = float(per_body[j])
+            m.dt_critical_body = int(np.flatnonzero(dyn)[j])
+        else:
+            m.dt_critical, m.dt_critical_body = math.inf, -1
+
+        m.bond_pairs_np = np.array(sorted(set(b.bond_pairs)), dtype=np.int64).reshape(-1, 2)
+        m._upload(T)
+        m._make_bonds()
+        return m
+
+    # -- device arrays ----------------------------------------------------------------------
+    def _upload(self, T) -> None:
+        d = self.device
+        s, v2 = T.scalar, T.vec2
+        inv_m = np.where(self.body_kinematic_np == 0, 1.0 / np.maximum(self.body_mass_np, 1e-300), 0.0)
+        inv_i = np.where(self.body_kinematic_np == 0, 1.0 / np.maximum(self.body_inertia_np, 1e-300), 0.0)
+        self.body_inv_mass = wp.array(inv_m, dtype=s, device=d)
+        self.body_inv_inertia = wp.array(inv_i, dtype=s, device=d)
+        self.body_kinematic = wp.array(self.body_kinematic_np, dtype=wp.int32, device=d)
+        self.body_radius = wp.array(self.body_radius_np, dtype=s, device=d)
+        self.node_body = wp.array(self.node_body_np, dtype=wp.int32, device=d)
+        self.node_next = wp.array(self.node_next_np, dtype=wp.int32, device=d)
+        self.node_prev = wp.array(self.node_prev_np, dtype=wp.int32, device=d)
+        self.node_local = wp.array(self.node_local_np, dtype=v2, device=d)
+        self.node_normal_local = wp.array(self.node_normal_local_np, dtype=v2, device=d)
+        self.seg_active = wp.array(self.seg_active_np, dtype=wp.int32, device=d)
+        self.seg_length = wp.array(self.seg_length_np, dtype=s, device=d)
+        self.types = T
+
+    def _make_bonds(self) -> None:
+        """Size the grid cells and turn declared bond pairs into intact node contacts.
+
+        A bond is one node contact (node of A on a segment of B) between a declared pair whose
+        gap at the start is within gap_ini; its reference gap is that initial gap.
+        """
+        from .simulator import detect_contacts
+
+        self._set_bonds(np.zeros(0, np.int32), np.zeros(0, np.int32), np.zeros(0))
+        self.bonds_missing = np.zeros((0, 2), dtype=np.int64)
+        cand = detect_contacts(self)  # also fixes cell_capacity
+        if len(self.bond_pairs_np) and not self.law.bonded:
+            raise ValueError("bond pairs were declared but the contact law has no bonds (give k_bond, t_bond, c_bond)")
+        if not len(self.bond_pairs_np):
+            return
+        partner, gap = cand["partner"], cand["gap"]
+        node = np.repeat(np.arange(self.n_nodes), self.slots)
+        a = self.node_body_np[node]
+        key = np.minimum(a, partner).astype(np.int64) * self.n_bodies + np.maximum(a, partner)
+        pair_key = self.bond_pairs_np[:, 0] * self.n_bodies + self.bond_pairs_np[:, 1]
+        sel = np.flatnonzero((partner >= 0) & np.isin(key, pair_key) & (np.abs(gap) <= self.law.gap_ini))
+        self._set_bonds(node[sel].astype(np.int32), partner[sel].astype(np.int32), gap[sel].astype(np.float64))
+        self.bonds_missing = self.bond_pairs_np[~np.isin(pair_key, np.unique(key[sel]))]
+
+    def _set_bonds(self, bond_node, bond_partner, gap0) -> None:
+        self.bond_node_np, self.bond_partner_np, self.bond_gap0_np = bond_node, bond_partner, gap0
+        self.n_bonds = len(bond_node)
+        self.bond_body_a_np = self.node_body_np[bond_node]
+        self.bond_body_b_np = bond_partner
+        self.bond_gap0 = wp.array(gap0 if self.n_bonds else np.zeros(1), dtype=self.types.scalar, device=self.device)
+        self.body_initial_bonds_np = np.bincount(self.bond_body_a_np, minlength=self.n_bodies) + np.bincount(
+            self.bond_body_b_np, minlength=self.n_bodies)
+
+    # -- conveniences -----------------------------------------------------------------------
+    @property
+    def bonded(self) -> bool:
+        return self.n_bonds > 0
+
+    @property
+    def n_bond_pairs(self) -> int:
+        return len(self.bond_pairs_np)
+
+    def body_vertices_world(self, q: np.ndarray) -> list[np.ndarray]:
+        """Contour nodes of every body in world coordinates for poses q (n_bodies, 3)."""
+        out = []
+        for k in range(self.n_bodies):
+            a, b = self.body_node_start_np[k], self.body_node_start_np[k + 1]
+            loc = self.node_local_np[a:b]
+            c, s = math.cos(q[k, 2]), math.sin(q[k, 2])
+            out.append(np.stack([q[k, 0] + c * loc[:, 0] - s * loc[:, 1], q[k, 1] + s * loc[:, 0] + c * loc[:, 1]], 1))
+        return out
+
+    def state(self):
+        """A fresh State at the builder's initial poses and velocities."""
+        from .state import State
+
+        return State(self)
+
+    def control(self):
+        from .state import Control
+
+        return Control(self)
+
+    def summary(self) -> dict:
+        return dict(
+            n_bodies=self.n_bodies, n_dynamic=self.n_dynamic, n_nodes=self.n_nodes, n_bonds=self.n_bonds,
+            n_bond_pairs=self.n_bond_pairs, precision=self.precision, device=self.device,
+            periodic=self.periodic, grid=(self.nx, self.ny), cell_size=self.cell_size,
+            dt_critical=self.dt_critical, detection=self.detection, skin=self.skin,
+        )

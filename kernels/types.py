@@ -1,0 +1,72 @@
+"""Scalar and vector types of one precision mode, and small device helpers.
+
+(Kernel modules do not use ``from __future__ import annotations``: Warp evaluates the
+annotations of closure kernels and needs them as real types.)
+
+Every kernel module builds its kernels from a factory keyed by the precision mode
+("float64" or "float32"), so the benchmark can measure what float64 state costs and buys.
+Kernels are created with ``module="unique"``: a scene compiles only the variants it uses.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import warp as wp
+
+PRECISIONS = ("float64", "float32")
+
+# Bits of the device-side status word (status[0]); the host turns them into exceptions.
+STATUS_SLOT_OVERFLOW = 1  # a node touched more partner bodies than it has contact slots
+STATUS_CELL_OVERFLOW = 2  # a broadphase grid cell received more segments than its capacity
+STATUS_NONFINITE = 4  # a body pose or velocity became NaN/inf
+STATUS_RUNAWAY = 8  # a body moved more than the runaway limit in one step
+STATUS_EVENT_OVERFLOW = 16  # more bond-breakage events than the log can hold
+STATUS_DEEP_PENETRATION = 32  # a contact gap below -penetration_limit (tunnelling risk)
+
+# Other entries of the status array.
+STATUS_NEEDED_SLOTS = 1  # max contact slots a node needed
+STATUS_NEEDED_CELL = 2  # max segments a grid cell needed
+STATUS_BAD_BODY = 3  # a body that went non-finite or ran away
+STATUS_BAD_STEP = 4  # the step at which it happened
+STATUS_REBUILDS = 5  # number of grid rebuilds so far
+STATUS_SIZE = 8
+
+# Bond-breakage modes in the event log.
+BREAK_TENSION = 1
+BREAK_SHEAR = 2
+BREAK_LOST = 3  # the bonded contact disappeared from the narrowphase (moved off its partner)
+
+
+@dataclass(frozen=True)
+class Types:
+    """The Warp types of one precision mode."""
+
+    precision: str
+    scalar: type
+    vec2: type
+    vec3: type
+
+
+@functools.cache
+def types_for(precision: str) -> Types:
+    if precision == "float64":
+        return Types("float64", wp.float64, wp.vec2d, wp.vec3d)
+    if precision == "float32":
+        return Types("float32", wp.float32, wp.vec2f, wp.vec3f)
+    raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
+
+
+@wp.func
+def wrap_cell(i: int, n: int):
+    """Index i wrapped into [0, n) (periodic grid columns)."""
+    r = i % n
+    if r < 0:
+        r = r + n
+    return r
+
+
+@wp.func
+def clamp_cell(i: int, n: int):
+    return wp.min(wp.max(i, 0), n - 1)

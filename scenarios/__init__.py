@@ -1,0 +1,1 @@
+"""Scenes of gouge-warp (installed as gouge_warp.scenarios)."""
