@@ -105,7 +105,8 @@ class State:
 
     def arrays(self) -> dict[str, np.ndarray]:
         """Host copies of every history field (what a checkpoint stores)."""
-        return {name: getattr(self, name).numpy() for name in HISTORY_FIELDS}
+        # .numpy() of a CPU array is a view of live memory: copy
+        return {name: getattr(self, name).numpy().copy() for name in HISTORY_FIELDS}
 
     def load_arrays(self, arrays: dict[str, np.ndarray]) -> None:
         """Overwrite the history fields from host arrays (a checkpoint), checking shapes."""
