@@ -336,8 +336,12 @@ class Model:
         # detection distances
         m.contact_margin = opt.contact_margin or 0.02 * m.median_segment
         m.skin = opt.skin or 0.25 * m.median_segment
-        m.detection = m.contact_margin + (law.gap_ini + law.bond_opening) * (1.05 if law.bonded else 0.0)
-        m.penetration_limit = max(0.25 * m.min_size, m.detection)
+        # Bonded contacts are followed up to their largest opening; an opening larger than a
+        # quarter segment (absurdly strong or soft bonds) is capped, and such a bond breaks as
+        # "lost" when its node leaves the detection range.
+        opening = min(1.05 * (law.gap_ini + law.bond_opening), 0.25 * m.median_segment) if law.bonded else 0.0
+        m.detection = m.contact_margin + opening
+        m.penetration_limit = 0.25 * m.min_size
         m.inflate = max(m.detection, m.penetration_limit) + m.skin
         m.runaway_step = 0.1 * m.median_size
         m.slots = int(opt.slots_per_node)

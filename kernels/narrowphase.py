@@ -32,6 +32,7 @@ from .types import (
 
 
 PROJECTION_TOLERANCE = 1e-6  # relative to the segment length
+BONDED_PROJECTION_TOLERANCE = 0.5  # for partners the node is bonded to (see the loop)
 
 
 @functools.cache
@@ -121,11 +122,21 @@ def build(precision: str, periodic: bool):
             e = node_offset[node_next[s]] - node_offset[s]
             len2 = wp.dot(e, e)
             t = -wp.dot(d0, e) / len2
-            # a node sitting on a vertex of B (shared vertices of a tessellated grain) must not
-            # fall between B's two segments through round-off
-            if t < -scalar(PROJECTION_TOLERANCE) or t > scalar(1.0 + PROJECTION_TOLERANCE):
+            # A node sitting on a vertex of B (shared vertices of a tessellated grain) must not
+            # fall between B's two segments through round-off. A node bonded to B sits at the
+            # end of B's edge: the first tangential micro-slip would take it off the edge and
+            # break the bond for nothing, so bonded partners are projected on the edge's line.
+            tol = scalar(PROJECTION_TOLERANCE)
+            for m in range(slots):
+                if slot_partner[base + m] == b:
+                    pb = slot_bond[base + m]
+                    if pb >= 0:
+                        if bond_intact[pb] != 0:
+                            tol = scalar(BONDED_PROJECTION_TOLERANCE)
+            if t < -tol or t > scalar(1.0) + tol:
                 continue
-            t = wp.clamp(t, scalar(0.0), scalar(1.0))
+            if tol == scalar(PROJECTION_TOLERANCE):
+                t = wp.clamp(t, scalar(0.0), scalar(1.0))
             seg_len = wp.sqrt(len2)
             tang = e / seg_len
             nrm = vec2(tang[1], -tang[0])
