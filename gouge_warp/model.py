@@ -113,7 +113,7 @@ class ContactOptions:
     node_spacing: extra contour nodes on subgrain edges longer than this, m (None: vertices only).
     wall_node_spacing: node spacing on walls, m (None: the median subgrain segment length), so that a
         wall node's contact length is comparable with a subgrain's.
-    skin: broadphase skin, m (None: 0.25 x the median subgrain segment length).
+    skin: broadphase skin, m (None: 0.1 x the median subgrain segment length).
     contact_margin: free-contact detection distance beyond touching, m (None: 2 % of the median
         subgrain segment length); bonded models add the largest bond opening.
     slots_per_node: contact slots per node (partner bodies a node can touch at once).
@@ -335,20 +335,23 @@ class Model:
 
         # detection distances
         m.contact_margin = opt.contact_margin or 0.02 * m.median_segment
-        m.skin = opt.skin or 0.25 * m.median_segment
+        m.skin = opt.skin or 0.1 * m.median_segment
         # Bonded contacts are followed up to their largest opening; an opening larger than a
         # quarter segment (absurdly strong or soft bonds) is capped, and such a bond breaks as
         # "lost" when its node leaves the detection range.
         opening = min(1.05 * (law.gap_ini + law.bond_opening), 0.25 * m.median_segment) if law.bonded else 0.0
         m.detection = m.contact_margin + opening
-        m.penetration_limit = 0.25 * m.min_size
+        # deeper candidates are ignored (a far-side segment must never be taken for the near one);
+        # the law keeps real overlaps near 1 % of a subgrain
+        m.penetration_limit = 0.05 * m.min_size
         m.inflate = max(m.detection, m.penetration_limit) + m.skin
         m.runaway_step = 0.1 * m.median_size
         m.slots = int(opt.slots_per_node)
 
         # grid layout
-        dyn_max_seg = float(seg_all.max())
-        h = dyn_max_seg + 2.0 * m.inflate
+        # a node reads only its own cell, so any cell size is correct; about one segment length
+        # plus the inflation keeps both the candidates per node and the cells per segment small
+        h = m.median_segment + 2.0 * m.inflate
         if b.domain is not None:
             x0, y0, x1, y1 = b.domain
         else:

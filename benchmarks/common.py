@@ -1,0 +1,86 @@
+"""Shared pieces of the benchmarks: scenes, timing records, the results files."""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+RESULTS = Path(__file__).resolve().parent / "results"
+
+
+def git_commit() -> str:
+    try:
+        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                             cwd=Path(__file__).parent, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
+                               text=True, cwd=Path(__file__).parent).stdout.strip()
+        return out + ("-dirty" if dirty else "")
+    except Exception:
+        return "unknown"
+
+
+def append_records(name: str, records: list[dict]) -> Path:
+    """Append records to benchmarks/results/<name>.json (a JSON list), atomically."""
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    path = RESULTS / f"{name}.json"
+    old = json.loads(path.read_text()) if path.exists() else []
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(old + records, indent=1) + "\n")
+    os.replace(tmp, path)
+    return path
+
+
+def base_record(benchmark: str, device_desc: str) -> dict:
+    return dict(benchmark=benchmark, device=device_desc, commit=git_commit(),
+                date=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+                command=" ".join([Path(sys.argv[0]).name] + sys.argv[1:]))
+
+
+def hexagon_packing(builder_cls, n: int, r: float, seed: int = 0, periodic: bool = False, wall_speed: float = 0.0,
+                    density: float = 2700.0):
+    """A dense random packing of n regular hexagons (circumradius r, m) between a bottom and a top
+    wall (top moving down at wall_speed, m/s), with side walls or periodic in x.
+
+    Hexagons sit on a triangular lattice (pitch 1.9 r, flats facing their neighbours, so they
+    start without overlap at a solid fraction of 0.83) with +-2 degree orientation noise and
+    random velocities of about 2 m/s, so that they collide within a few hundred steps and stay
+    pressed together by the top wall. Returns (builder, height).
+    """
+    rng = np.random.default_rng(seed)
+    pitch = 1.9 * r
+    cols = max(2, int(round(np.sqrt(2.0 * n))))  # about twice as wide as high
+    rows = int(np.ceil(n / cols))
+    width = cols * pitch
+    height = rows * pitch * np.sqrt(3) / 2 + pitch
+    b = builder_cls(periodic_x=(0.0, width) if periodic else None)
+    k = 0
+    for j in range(rows):
+        for i in range(cols):
+            if k == n:
+                break
+            cx = (i + 0.5 + 0.5 * (j % 2)) * pitch
+            cy = (j + 0.5) * pitch * np.sqrt(3) / 2 + 0.5 * pitch
+            if not periodic:
+                cx = min(cx, width - 0.55 * pitch)
+            a = np.pi / 6 + rng.uniform(-1, 1) * np.radians(2) + np.pi / 3 * np.arange(6)
+            v = np.stack([cx + r * np.cos(a), cy + r * np.sin(a)], 1)
+            b.add_body(v, density=density, velocity=tuple(rng.normal(0, 2.0, 2)))
+            k += 1
+    t = 2 * r
+    span = width if periodic else width + 2 * t
+    x0 = 0.0 if periodic else -t
+    plate = lambda y0, y1: np.array([[x0, y0], [x0 + span, y0], [x0 + span, y1], [x0, y1]])  # noqa: E731
+    b.add_wall(plate(-t, 0.0), name="bottom", periodic_span=periodic)
+    b.add_wall(plate(height, height + t), motion="velocity", velocity=(0.0, -wall_speed), name="top",
+               periodic_span=periodic)
+    if not periodic:
+        b.add_wall(np.array([[-t, 0], [0, 0], [0, height], [-t, height]]), name="left")
+        b.add_wall(np.array([[width, 0], [width + t, 0], [width + t, height], [width, height]]), name="right")
+    b.set_domain(x0 - t, -2 * t, x0 + span + t, height + 2 * t)
+    return b, height

@@ -1,0 +1,93 @@
+"""Throughput: subgrain-steps per second of a dense packing of unbonded hexagons compressed
+between walls (and a periodic variant), per device and precision mode.
+
+    python benchmarks/throughput.py --device cpu --n 1000 4000 --steps 2000
+    python benchmarks/throughput.py --device cpu --n 1000 --lammps     # side by side with LAMMPS
+
+Every run appends records to benchmarks/results/throughput.json (see benchmarks/RESULTS.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from common import append_records, base_record, hexagon_packing  # noqa: E402
+
+from gouge_warp.device import device_description, resolve_device  # noqa: E402
+from gouge_warp.laws import ContactLaw  # noqa: E402
+from gouge_warp.model import ModelBuilder  # noqa: E402
+from gouge_warp.simulator import Simulator  # noqa: E402
+
+R = 5e-6  # hexagon circumradius, m
+
+
+def measure(n: int, steps: int, device: str, precision: str, periodic: bool, warmup: int = 1000) -> dict:
+    builder, _ = hexagon_packing(ModelBuilder, n, R, seed=1, periodic=periodic, wall_speed=2.0)
+    law = ContactLaw(k_n=1e15, k_t=1e15, mu_p=0.5, gamma=0.3)
+    model = builder.finalize(law, device=device, precision=precision)
+    sim = Simulator(model, dt_safety=0.5, check_interval=500)
+    state, control = model.state(), model.control()
+    sim.run(state, control, warmup)  # compiles, and presses the packing into contact
+    import warp as wp
+
+    wp.synchronize_device(model.device)
+    t0 = time.perf_counter()
+    sim.run(state, control, steps)
+    wp.synchronize_device(model.device)
+    wall = time.perf_counter() - t0
+    contacts = int((state.slot_lc.numpy() > 0).sum())
+    return dict(n_subgrains=n, steps=steps, wall_time_s=wall, subgrain_steps_per_s=n * steps / wall,
+                precision=precision, periodic=periodic, contacts_per_body=contacts / n,
+                grid_rebuilds=sim.rebuilds(state), dt_s=sim.dt)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--device", default="auto")
+    p.add_argument("--n", type=int, nargs="+", default=[1000, 4000])
+    p.add_argument("--steps", type=int, default=2000)
+    p.add_argument("--precision", nargs="+", default=["float64", "float32"], choices=["float64", "float32"])
+    p.add_argument("--periodic", choices=["no", "yes", "both"], default="both")
+    p.add_argument("--lammps", action="store_true", help="also run LAMMPS body/rounded/polygon (CPU, same N)")
+    p.add_argument("--no-save", action="store_true")
+    a = p.parse_args(argv)
+    device = resolve_device(a.device)
+    desc = device_description(device)
+    records = []
+    periodic = {"no": [False], "yes": [True], "both": [False, True]}[a.periodic]
+    for n in a.n:
+        for prec in a.precision:
+            for per in periodic:
+                r = base_record("throughput", desc) | measure(n, a.steps, device, prec, per)
+                records.append(r)
+                print(f"N={n:7d} {prec} periodic={per!s:5}: {r['subgrain_steps_per_s']:.3e} subgrain-steps/s "
+                      f"({r['wall_time_s']:.2f} s for {a.steps} steps, {r['contacts_per_body']:.2f} contacts/body)",
+                      flush=True)
+        if a.lammps:
+            from peers.lammps_polygon import lammps_available, run_lammps
+
+            if not lammps_available():
+                print("LAMMPS with body/rounded/polygon is not installed (apt-get install lammps)")
+                continue
+            ours = next(r for r in records if r["n_subgrains"] == n and r["precision"] == "float64"
+                        and not r["periodic"])
+            lmp = run_lammps(n, a.steps)
+            rec = dict(ours) | {k: v for k, v in lmp.items() if k.startswith("lammps")}
+            rec["benchmark"] = "throughput_vs_lammps"
+            rec["ratio_vs_lammps"] = ours["subgrain_steps_per_s"] / lmp["lammps_body_steps_per_s"]
+            rec["lammps_input"] = "benchmarks/peers/in.polygon_compress"
+            records.append(rec)
+            print(f"N={n:7d} LAMMPS: {lmp['lammps_body_steps_per_s']:.3e} body-steps/s; "
+                  f"ours/LAMMPS = {rec['ratio_vs_lammps']:.2f}", flush=True)
+    if not a.no_save:
+        print("records appended to", append_records("throughput", records))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

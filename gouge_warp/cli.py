@@ -1,0 +1,121 @@
+"""Command line: ``gouge-warp run | resume | sample | sweep``.
+
+    gouge-warp run brazilian --out runs/b1 [--preset quick] [--config FILE] [--set k_n=4.2e15 ...]
+    gouge-warp sample brazilian --seed 3 --out samples/b3
+    gouge-warp sweep scenarios/studies/brazilian_cohesion.toml --out runs/cohesion
+    gouge-warp resume runs/b1
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def scene_class(name: str):
+    from gouge_warp.scenarios import registry
+
+    scenes = registry()
+    if name not in scenes:
+        raise ValueError(f"unknown scene {name!r} (choose from {', '.join(sorted(scenes))})")
+    return scenes[name]
+
+
+def _add_scene_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--preset", default=None, help="named parameter set of the scene (see --list-params)")
+    p.add_argument("--config", default=None, help="TOML or JSON file of parameter values")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
+                   help="override one parameter (repeatable), e.g. --set k_n=4.2e15")
+    p.add_argument("--device", default=None, help="cpu | cuda | cuda:N | auto (default: the config's, auto)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _configure(cls, args):
+    from gouge_warp.config import parse_set, read_config_file
+
+    overrides = parse_set(args.sets)
+    if args.device:
+        overrides["device"] = args.device
+    file_values = read_config_file(args.config) if args.config else None
+    return cls.configure(args.preset, file_values, overrides)
+
+
+def cmd_run(args) -> int:
+    cls = scene_class(args.scene)
+    if args.list_params:
+        for p in cls.params():
+            print(f"{p.name:22s} {str(p.default):>12s} {p.unit:8s} {p.range_text():22s} {p.doc}")
+        print("presets:", ", ".join(f"{k}{' (default)' if k == cls.default_preset else ''}" for k in cls.presets))
+        return 0
+    if not args.out:
+        raise ValueError("--out DIR is required")
+    out = Path(args.out)
+    if (out / "summary.json").exists() and not args.overwrite:
+        raise ValueError(f"{out} already holds a finished run (summary.json); use --overwrite or another --out")
+    cfg = _configure(cls, args)
+    summary = cls(cfg).run(out, progress=False if args.quiet else None)
+    print(json.dumps({k: v for k, v in summary.items() if not isinstance(v, dict)}, indent=1, default=str))
+    print(f"run folder: {out}")
+    return 0
+
+
+def cmd_resume(args) -> int:
+    from gouge_warp.scenarios.base import resume_run
+
+    return resume_run(Path(args.run_dir), progress=False if args.quiet else None)
+
+
+def cmd_sweep(args) -> int:
+    from gouge_warp.scenarios.sweep import run_sweep
+
+    run_sweep(Path(args.file), Path(args.out), device=args.device, quiet=args.quiet)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="gouge-warp", description="2D DEM of breakable angular grains on Warp")
+    sub = p.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run", help="run a scene into a run folder")
+    r.add_argument("scene", help="brazilian | oedometer | shear")
+    r.add_argument("--out", help="run folder to create")
+    r.add_argument("--overwrite", action="store_true")
+    r.add_argument("--list-params", action="store_true", help="print the scene's parameters and exit")
+    _add_scene_options(r)
+    r.set_defaults(func=cmd_run)
+    s = sub.add_parser("resume", help="continue a run from its last checkpoint")
+    s.add_argument("run_dir")
+    s.add_argument("--quiet", action="store_true")
+    s.set_defaults(func=cmd_resume)
+    w = sub.add_parser("sweep", help="run every case of a study file (TOML) and collect the summaries")
+    w.add_argument("file")
+    w.add_argument("--out", required=True)
+    w.add_argument("--device", default=None)
+    w.add_argument("--quiet", action="store_true")
+    w.set_defaults(func=cmd_sweep)
+    try:
+        from gouge_warp.geometry import cli_sample
+
+        cli_sample.add_parser(sub)
+    except ImportError:  # pragma: no cover - geometry always ships
+        pass
+    return p
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        if args.command == "sample":
+            from gouge_warp.geometry import cli_sample
+
+            return cli_sample.run(args)
+        return args.func(args)
+    except (ValueError, FileNotFoundError) as e:
+        print(f"gouge-warp: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,230 @@
+"""Brazilian test: a bonded disc of subgrains crushed between two platens (SCENARIOS.md A).
+
+The platens are rigid walls moving toward each other, each at ``platen_velocity``. Optionally
+two lateral walls apply a confining stress (a force servo on their x motion). Recorded: the
+equivalent stress sigma_eq = axial force / D (Pa; the force is per metre of depth), the axial
+strain (shortening of the vertical diameter / D, read from the platen positions), damage, and
+the number of broken bonds. Failure is the first stress drop of more than
+``failure_drop`` (a fraction) below the running peak: the diametral strength is that peak and the
+first-failure strain its strain. Loading goes on for ``post_failure_strain`` times the failure
+strain (for the pictures of the broken disc), or stops at ``max_strain``.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from gouge_warp.analysis import young_modulus_hondros
+from gouge_warp.config import Param
+from gouge_warp.damage import DamageCounter
+from gouge_warp.laws import ContactLaw
+from gouge_warp.model import ContactOptions, ModelBuilder
+from gouge_warp.simulator import Simulator, check_initial_overlaps
+
+from .base import Scene, SeriesWriter
+
+
+class BrazilianScene(Scene):
+    name = "brazilian"
+    scene_params = [
+        Param("disc_diameter", 200e-6, "m", 0, None, "disc diameter D"),
+        Param("subgrain_size", 10e-6, "m", 0, None, "mean subgrain diameter d"),
+        Param("platen_velocity", 0.25, "m/s", 0, 100, "velocity of each platen toward the centre (V1)"),
+        Param("confinement_stress", 0.0, "Pa", 0, None, "lateral confining stress (0: none)", low_open=False),
+        Param("max_strain", 0.05, "-", 0, 0.5, "stop at this axial strain"),
+        Param("failure_drop", 0.3, "-", 0, 1, "failure: the stress falls by this fraction below its running peak"),
+        Param("post_failure_strain", 0.5, "-", 0, 10, "keep loading after failure for this fraction of the failure strain",
+              low_open=False),
+        Param("record_strain", 2e-5, "-", 0, 0.01, "axial strain between records"),
+        Param("poisson_ratio", 0.25, "-", -1, 0.5, "Poisson ratio assumed by the Hondros back-analysis"),
+        Param("loaded_half_angle", None, "rad", 0, 1.5, "loaded arc half-angle for Hondros (None: measured)",
+              nullable=True),
+    ]
+    common_overrides = dict(k_n=5.6e15, k_t=5.6e15, k_bond=5.6e15, t_bond=300e6, c_bond=300e6, gap_ini=4e-10)
+    presets = {
+        "reference": dict(platen_velocity=1e-3),
+        "quick": dict(),
+        "tiny": dict(disc_diameter=100e-6, subgrain_size=10e-6),
+    }
+    default_preset = "quick"
+    series_columns = {
+        "time": "s", "axial_strain": "-", "sigma_eq": "Pa", "force_top": "N/m", "force_bottom": "N/m",
+        "damage": "-", "broken_bonds": "-", "lateral_stress": "Pa", "kinetic_energy": "J/m",
+    }
+
+    # -- build --------------------------------------------------------------------------------
+    def build(self) -> None:
+        from gouge_warp.geometry.presets import brazilian_sample
+
+        c = self.config
+        D = c["disc_diameter"]
+        self.sample = brazilian_sample(disc_diameter=D, subgrain_size=c["subgrain_size"],
+                                       lattice_noise=c["lattice_noise"], seed=c["seed"], gap_ini=c["gap_ini"])
+        b = ModelBuilder()
+        for k, poly in enumerate(self.sample.polygons):
+            b.add_body(poly, density=c["density"], grain=int(self.sample.grain_id[k]), name=f"subgrain {k}")
+        b.add_bonds(self.sample.bonds)
+        allv = np.concatenate(self.sample.polygons)
+        y_top, y_bot = allv[:, 1].max(), allv[:, 1].min()
+        x_mid = 0.5 * (allv[:, 0].max() + allv[:, 0].min())
+        w, t = 1.2 * D, 0.2 * D
+        v = c["platen_velocity"]
+        self.top = b.add_wall(_box(x_mid - w / 2, y_top, x_mid + w / 2, y_top + t), motion="velocity",
+                              velocity=(0.0, -v), name="top platen")
+        self.bottom = b.add_wall(_box(x_mid - w / 2, y_bot - t, x_mid + w / 2, y_bot), motion="velocity",
+                                 velocity=(0.0, v), name="bottom platen")
+        self.lateral = []
+        if c["confinement_stress"] > 0:
+            x_l, x_r = allv[:, 0].min(), allv[:, 0].max()
+            h = 0.9 * (y_top - y_bot)
+            y_c = 0.5 * (y_top + y_bot)
+            self.lateral = [
+                b.add_wall(_box(x_l - t, y_c - h / 2, x_l, y_c + h / 2), motion="servo", name="left wall"),
+                b.add_wall(_box(x_r, y_c - h / 2, x_r + t, y_c + h / 2), motion="servo", name="right wall"),
+            ]
+        b.set_domain(x_mid - 0.8 * D, y_bot - 0.4 * D, x_mid + 0.8 * D, y_top + 0.4 * D)
+        law = ContactLaw(**c.law_dict())
+        opts = ContactOptions(node_spacing=c["node_spacing"])
+        self.model = b.finalize(law, device=self.device, precision=c["precision"], options=opts)
+        overlaps = check_initial_overlaps(self.model)
+        if overlaps:
+            a, bname, g = overlaps[0]
+            raise ValueError(f"initial overlap of {g:.3g} m between {a} and {bname} ({len(overlaps)} pairs)")
+        self.sim = Simulator(self.model, dt_safety=c["dt_safety"], check_interval=c["check_interval"])
+        self.state, self.control = self.model.state(), self.model.control()
+        if self.lateral:
+            # servo mass from the disc's stiffness: the lateral wall's own period under the
+            # contact stiffness of the disc's side stays 20x the critical step
+            k_side = 2 * law.k_n * c["subgrain_size"]
+            mass = k_side * (20 * self.sim.dt) ** 2
+            force = c["confinement_stress"] * D
+            self.control.set_servo(self.lateral[0], force_x=force, mass=mass, damping=2 * math.sqrt(mass * k_side))
+            self.control.set_servo(self.lateral[1], force_x=-force, mass=mass, damping=2 * math.sqrt(mass * k_side))
+        self.damage = DamageCounter(self.model)
+        self.D = D
+        self.gap0 = self._platen_gap()
+        self.peak = 0.0
+        self.peak_strain = 0.0
+        self.first_break_strain = float("nan")
+        self.strain = 0.0
+        self.sigma = 0.0
+        self.snap_before = None
+        self.widths: list[tuple[float, float]] = []
+        self.failed = False
+        self.failure_record = None
+        v_close = 2 * v
+        self.steps_per_record = max(1, int(round(c["record_strain"] * D / (v_close * self.sim.dt))))
+
+    def _platen_gap(self) -> float:
+        q = self.state.body_q.numpy()
+        return float(q[self.top, 1] - q[self.bottom, 1])
+
+    # -- loop -----------------------------------------------------------------------------------
+    def next_chunk(self) -> int:
+        return self.steps_per_record
+
+    def record(self) -> dict:
+        f = self.state.body_f_last.numpy()
+        ft, fb = float(f[self.top, 1]), -float(f[self.bottom, 1])  # compressive reactions (N/m)
+        self.strain = (self.gap0 - self._platen_gap()) / self.D
+        self.sigma = 0.5 * (ft + fb) / self.D
+        broken = int(self.model.n_bonds - self.state.bond_intact.numpy()[: self.model.n_bonds].sum())
+        if broken and math.isnan(self.first_break_strain):
+            self.first_break_strain = self.strain
+        if not self.failed:
+            if self.sigma > self.peak:
+                self.peak, self.peak_strain = self.sigma, self.strain
+                self.snap_before = self.state.body_q.numpy().copy(), self.damage.subgrain(self.state)
+            elif self.sigma < (1.0 - self.config["failure_drop"]) * self.peak:
+                self.failed = True
+                self.failure_record = len(self.widths)
+        lateral = float("nan")
+        if self.lateral:
+            lateral = -float(f[self.lateral[0], 0]) / self.D
+        self.widths.append((self.sigma, self._contact_width()))
+        qd = self.state.body_qd.numpy()
+        dyn = self.model.body_kinematic_np == 0
+        ke = 0.5 * float((self.model.body_mass_np[dyn] * (qd[dyn, 0] ** 2 + qd[dyn, 1] ** 2)).sum()
+                         + (self.model.body_inertia_np[dyn] * qd[dyn, 2] ** 2).sum())
+        return dict(time=self.steps * self.sim.dt, axial_strain=self.strain, sigma_eq=self.sigma, force_top=ft,
+                    force_bottom=fb, damage=self.damage.sample(self.state), broken_bonds=broken,
+                    lateral_stress=lateral, kinetic_energy=ke)
+
+    def _contact_width(self) -> float:
+        """Width (m) of the top platen's contact patch: the spread of the nodes touching it."""
+        m = self.model
+        part = self.state.slot_partner.numpy().reshape(m.n_nodes, m.slots)
+        lc = self.state.slot_lc.numpy().reshape(m.n_nodes, m.slots)
+        nodes = np.flatnonzero(((part == self.top) & (lc > 0)).any(axis=1))
+        if len(nodes) < 2:
+            return 0.0
+        q = self.state.body_q.numpy()
+        x = q[m.node_body_np[nodes], 0] + self.state.node_offset.numpy()[nodes, 0]
+        return float(x.max() - x.min())
+
+    @property
+    def measured_half_angle(self) -> float:
+        """Loaded half-angle from the contact width at about 40 % of the peak stress (the middle
+        of the modulus fit window), never narrower than one subgrain."""
+        pre = self.widths[: self.failure_record]
+        if not pre:
+            return math.asin(0.5 * self.config["subgrain_size"] / (0.5 * self.D))
+        s_arr = np.array([s for s, _ in pre])
+        w = pre[int(np.argmin(np.abs(s_arr - 0.4 * self.peak)))][1]
+        w = max(w, self.config["subgrain_size"])
+        return math.asin(min(0.99, 0.5 * w / (0.5 * self.D)))
+
+    def done(self) -> bool:
+        c = self.config
+        after = self.failed and self.strain >= self.peak_strain * (1.0 + c["post_failure_strain"])
+        return after or self.strain >= c["max_strain"]
+
+    def progress_fraction(self) -> float:
+        return min(1.0, self.strain / self.config["max_strain"])
+
+    def progress_text(self) -> str:
+        return f"strain {self.strain:.2e} sigma_eq {self.sigma / 1e6:.1f} MPa"
+
+    # -- products -------------------------------------------------------------------------------
+    def summary(self, series: SeriesWriter) -> dict:
+        strain, sigma = series.array("axial_strain"), series.array("sigma_eq")
+        if self.failure_record is not None:  # the modulus comes from the curve before failure
+            strain, sigma = strain[: self.failure_record], sigma[: self.failure_record]
+        alpha = self.config["loaded_half_angle"] or self.measured_half_angle
+        self.half_angle = alpha
+        e = young_modulus_hondros(strain, sigma, alpha, self.config["poisson_ratio"])
+        return dict(
+            diametral_strength_pa=self.peak, first_failure_strain=self.peak_strain, failed=self.failed,
+            first_break_strain=self.first_break_strain, young_modulus_pa=e["young_modulus_pa"],
+            young_modulus_assumptions=e["assumptions"] | dict(fit_strain_from=e["fit_strain_from"],
+                                                              fit_strain_to=e["fit_strain_to"]),
+            final_damage=float(series.array("damage")[-1]) if len(series.rows) else 0.0,
+            n_subgrains=self.model.n_dynamic, n_bonds=self.model.n_bonds,
+            n_bond_pairs=self.model.n_bond_pairs, d_over_D=self.config["subgrain_size"] / self.D,
+            size_ratio=self.D / self.config["subgrain_size"], dt_s=self.sim.dt,
+            platen_velocity=self.config["platen_velocity"],
+        )
+
+    def plots(self, run_dir: Path, series: SeriesWriter) -> None:
+        from gouge_warp.io.plots import plot_bodies, plot_curves
+
+        strain = series.array("axial_strain")
+        plot_curves(run_dir / "stress_strain.png", strain, {"sigma_eq (MPa)": series.array("sigma_eq") / 1e6},
+                    xlabel="axial strain", title=f"Brazilian test, D = {self.D * 1e6:.0f} um")
+        plot_curves(run_dir / "damage_strain.png", strain, {"damage": series.array("damage")},
+                    xlabel="axial strain", title="average subgrain damage")
+        dyn = self.model.body_kinematic_np == 0
+        if self.snap_before is not None:
+            q, d = self.snap_before
+            plot_bodies(run_dir / "disc_peak.png", self.model, q, d, "damage", f"at the peak, strain {self.peak_strain:.2e}",
+                        mask=dyn, vmin=0, vmax=1)
+        q = self.state.body_q.numpy().copy()
+        plot_bodies(run_dir / "disc_final.png", self.model, q, self.damage.subgrain(self.state), "damage",
+                    f"final, strain {self.strain:.2e}", mask=dyn, vmin=0, vmax=1)
+
+
+def _box(x0, y0, x1, y1) -> np.ndarray:
+    return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=float)

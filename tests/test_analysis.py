@@ -1,0 +1,40 @@
+"""Post-processing: the Hondros solution and the fits used by the scenes."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy import integrate
+
+from gouge_warp.analysis import hondros_compliance, hondros_stresses, linear_slope, weibull_size_fit
+
+
+@pytest.mark.parametrize("alpha", [0.02, 0.1, 0.3])
+def test_hondros_centre_stress(alpha):
+    sx, sy = hondros_stresses(0.0, alpha)
+    assert sx == pytest.approx((2 / math.pi) * (math.sin(2 * alpha) - alpha), rel=1e-12)
+    assert sy == pytest.approx(-(2 / math.pi) * (math.sin(2 * alpha) + alpha), rel=1e-12)
+
+
+@pytest.mark.parametrize("alpha", [0.05, 0.2])
+def test_hondros_horizontal_equilibrium(alpha):
+    """Equilibrium of the half disc: the horizontal stress across the loaded diameter balances
+    the horizontal part of the radial pressure on the two loaded arcs, 2 p R (1 - cos alpha)."""
+    val, _ = integrate.quad(lambda r: hondros_stresses(r, alpha)[0], 0, 1, limit=200)
+    assert val == pytest.approx(-(1 - math.cos(alpha)), rel=1e-6)
+
+
+def test_hondros_compliance_grows_as_the_arc_narrows():
+    """A narrower loaded arc concentrates the load: more shortening for the same force."""
+    g = [hondros_compliance(a, 0.25) for a in (0.3, 0.1, 0.03)]
+    assert g[0] < g[1] < g[2]
+
+
+def test_linear_slope_and_weibull_fit_recover_known_values():
+    x = np.linspace(0, 1e-2, 200)
+    y = 5e9 * x * (1 - (x / 1.2e-2) ** 6)
+    slope, _, _ = linear_slope(x, y)
+    assert slope == pytest.approx(5e9, rel=0.01)
+    r = np.array([10, 20, 40, 80.0])
+    fit = weibull_size_fit(r, 3e8 * r ** (-2 / 6.0))
+    assert fit["weibull_modulus"] == pytest.approx(6.0, rel=1e-9)
