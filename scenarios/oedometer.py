@@ -1,0 +1,156 @@
+"""Oedometric test: breakable angular grains in a rigid box, compressed by the top wall
+(SCENARIOS.md B).
+
+The bottom and side walls are fixed; the top wall moves down at ``wall_velocity``. The
+vertical stress is the resisting force on the top wall over the box width (Pa). The vertical
+strain is measured from the *zero-load height*: the top wall's height when the vertical stress
+first exceeds ``contact_stress`` (the sample's loose top surface before that is not strain).
+The run stops at ``max_strain``. Damage maps are drawn at ``map_strains``.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from gouge_warp.config import Param
+from gouge_warp.damage import DamageCounter
+from gouge_warp.laws import ContactLaw
+from gouge_warp.model import ContactOptions, ModelBuilder
+from gouge_warp.simulator import Simulator, check_initial_overlaps
+
+from .base import Scene, SeriesWriter
+
+
+def _box(x0, y0, x1, y1) -> np.ndarray:
+    return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=float)
+
+
+class OedometerScene(Scene):
+    name = "oedometer"
+    scene_params = [
+        Param("n_grains", 10, "-", 1, 100000, "number of grains", kind=int, low_open=False),
+        Param("box_size", 100e-6, "m", 0, None, "side of the square box"),
+        Param("grain_diameter", 25e-6, "m", 0, None, "median equivalent grain diameter"),
+        Param("subgrain_size", 2e-6, "m", 0, None, "mean subgrain diameter"),
+        Param("wall_velocity", 0.05, "m/s", 0, 100, "velocity of the top wall (V2)"),
+        Param("max_strain", 0.06, "-", 0, 0.5, "stop at this vertical strain"),
+        Param("record_strain", 5e-5, "-", 0, 0.01, "vertical strain between records"),
+        Param("contact_stress", 0.1e6, "Pa", 0, None, "vertical stress that defines the zero-load height"),
+        Param("map_strains", "0.02,0.04,0.06", kind=str, doc="comma-separated strains of the damage maps"),
+    ]
+    common_overrides = dict(k_n=2e15, k_t=2e15, k_bond=2e15, t_bond=300e6, c_bond=300e6, gap_ini=4e-10)
+    presets = {
+        "reference": dict(),
+        "small": dict(n_grains=4, box_size=60e-6, grain_diameter=25e-6, subgrain_size=5e-6, wall_velocity=0.5,
+                      max_strain=0.04, map_strains="0.02,0.04"),
+        "grains20": dict(n_grains=20, box_size=150e-6),
+        "grains40": dict(n_grains=40, box_size=200e-6),
+    }
+    default_preset = "reference"
+    series_columns = {"time": "s", "wall_height": "m", "vertical_strain": "-", "vertical_stress": "Pa",
+                      "damage": "-", "broken_bonds": "-", "kinetic_energy": "J/m"}
+
+    def build(self) -> None:
+        from gouge_warp.geometry.presets import oedometer_sample
+
+        c = self.config
+        L = c["box_size"]
+        self.sample = oedometer_sample(n_grains=c["n_grains"], box_size=L, grain_diameter=c["grain_diameter"],
+                                       subgrain_size=c["subgrain_size"], seed=c["seed"],
+                                       lattice_noise=c["lattice_noise"], gap_ini=c["gap_ini"])
+        b = ModelBuilder()
+        for k, poly in enumerate(self.sample.polygons):
+            b.add_body(poly, density=c["density"], grain=int(self.sample.grain_id[k]), name=f"subgrain {k}")
+        b.add_bonds(self.sample.bonds)
+        t = 0.1 * L
+        self.bottom = b.add_wall(_box(-t, -t, L + t, 0.0), name="bottom wall")
+        self.left = b.add_wall(_box(-t, 0.0, 0.0, L + t), name="left wall")
+        self.right = b.add_wall(_box(L, 0.0, L + t, L + t), name="right wall")
+        self.top = b.add_wall(_box(0.0, L, L, L + t), motion="velocity", velocity=(0.0, -c["wall_velocity"]),
+                              name="top wall")
+        b.set_domain(-t, -t, L + t, L + t)
+        law = ContactLaw(**c.law_dict())
+        self.model = b.finalize(law, device=self.device, precision=c["precision"],
+                                options=ContactOptions(node_spacing=c["node_spacing"]))
+        overlaps = check_initial_overlaps(self.model)
+        if overlaps:
+            a, bn, g = overlaps[0]
+            raise ValueError(f"initial overlap of {g:.3g} m between {a} and {bn} ({len(overlaps)} pairs)")
+        self.sim = Simulator(self.model, dt_safety=c["dt_safety"], check_interval=c["check_interval"])
+        self.state, self.control = self.model.state(), self.model.control()
+        self.damage = DamageCounter(self.model)
+        self.L = L
+        self.h0 = None  # zero-load height, m
+        self.strain = 0.0
+        self.stress = 0.0
+        self.steps_per_record = max(1, int(round(c["record_strain"] * L / (c["wall_velocity"] * self.sim.dt))))
+        try:
+            self.map_strains = sorted(float(s) for s in str(c["map_strains"]).split(",") if s.strip())
+        except ValueError:
+            raise ValueError(f"map_strains must be comma-separated numbers, got {c['map_strains']!r}") from None
+        self.maps: list[tuple[float, np.ndarray, np.ndarray]] = []
+
+    def next_chunk(self) -> int:
+        return self.steps_per_record
+
+    def _wall_height(self) -> float:
+        q = self.state.body_q.numpy()
+        return float(q[self.top, 1] - self.model.q0_np[self.top, 1] + self.L)
+
+    def record(self) -> dict:
+        f = self.state.body_f_last.numpy()
+        h = self._wall_height()
+        self.stress = float(f[self.top, 1]) / self.L
+        if self.h0 is None and self.stress > self.config["contact_stress"]:
+            self.h0 = h
+        self.strain = 0.0 if self.h0 is None else (self.h0 - h) / self.h0
+        while self.map_strains and self.strain >= self.map_strains[0]:
+            self.maps.append((self.map_strains.pop(0), self.state.body_q.numpy().copy(),
+                              self.damage.subgrain(self.state)))
+        broken = int(self.model.n_bonds - self.state.bond_intact.numpy()[: self.model.n_bonds].sum())
+        qd = self.state.body_qd.numpy()
+        dyn = self.model.body_kinematic_np == 0
+        ke = 0.5 * float((self.model.body_mass_np[dyn] * (qd[dyn, 0] ** 2 + qd[dyn, 1] ** 2)).sum())
+        return dict(time=self.steps * self.sim.dt, wall_height=h, vertical_strain=self.strain,
+                    vertical_stress=self.stress, damage=self.damage.sample(self.state), broken_bonds=broken,
+                    kinetic_energy=ke)
+
+    def done(self) -> bool:
+        # safety net: the wall never travels more than the box height
+        return self.strain >= self.config["max_strain"] or self._wall_height() < 0.2 * self.L
+
+    def progress_fraction(self) -> float:
+        return min(1.0, self.strain / self.config["max_strain"])
+
+    def progress_text(self) -> str:
+        return f"strain {self.strain:.3f} stress {self.stress / 1e6:.1f} MPa"
+
+    def summary(self, series: SeriesWriter) -> dict:
+        strain, stress, dmg = series.array("vertical_strain"), series.array("vertical_stress"), series.array("damage")
+        at = {}
+        for s in (0.01, 0.02, 0.03, 0.04, 0.05, 0.06):
+            if len(strain) and strain.max() >= s:
+                k = int(np.argmax(strain >= s))
+                at[f"stress_at_{s:.2f}_pa"] = float(stress[k])
+                at[f"damage_at_{s:.2f}"] = float(dmg[k])
+        return dict(zero_load_height_m=self.h0, final_strain=self.strain, final_stress_pa=self.stress,
+                    final_damage=float(dmg[-1]) if len(dmg) else 0.0, n_grains=self.sample.n_grains,
+                    n_subgrains=self.model.n_dynamic, n_bonds=self.model.n_bonds, dt_s=self.sim.dt,
+                    solid_fraction=self.sample.solid_fraction, **at)
+
+    def plots(self, run_dir: Path, series: SeriesWriter) -> None:
+        from gouge_warp.io.plots import plot_bodies, plot_curves
+
+        strain = series.array("vertical_strain")
+        plot_curves(run_dir / "stress_strain.png", strain, {"vertical stress (MPa)": series.array("vertical_stress") / 1e6},
+                    xlabel="vertical strain", title=f"oedometer, {self.sample.n_grains} grains")
+        plot_curves(run_dir / "damage_strain.png", strain, {"damage": series.array("damage")},
+                    xlabel="vertical strain", title="average subgrain damage")
+        for s, q, d in self.maps:
+            plot_bodies(run_dir / f"damage_map_{s:.3f}.png", self.model, q, d, "damage",
+                        f"vertical strain {s:.3f}", vmin=0, vmax=1)
+        plot_bodies(run_dir / "damage_map_final.png", self.model, self.state.body_q.numpy().copy(),
+                    self.damage.subgrain(self.state), "damage", f"final, strain {self.strain:.3f}", vmin=0, vmax=1)

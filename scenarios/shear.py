@@ -1,0 +1,295 @@
+"""Direct shear of a fault gouge between toothed blocks, periodic along x, under a constant
+normal stress (SCENARIOS.md C).
+
+Phases: ``ramp`` (the target normal stress grows linearly to ``normal_stress`` over
+``ramp_time``), ``hold`` (until compaction is steady: the layer thickness changes by less than
+``hold_tolerance`` of itself over ``hold_window``, after at least one window and at most
+``max_hold_time``), ``shear`` (the top block moves at ``shear_velocity`` to
+``shear_displacement`` while the servo keeps the normal stress).
+
+Servo: the top block's vertical motion is force-driven, M dv/dt = F_gouge - sigma_N L - c v.
+Its mass and damping come from the stiffness of its face, K = 2 k_n L (both passes over the
+whole face, the stiffest the gouge can be): the block's period against K is ``servo_steps``
+time steps, and c is ``servo_damping`` times the critical damping against K. Against the softer
+real gouge the block is then over-damped: it tracks without ringing. The tracking error is
+recorded and summarised (RMS and max over the shear phase).
+
+Friction mu = tau / sigma_N with tau the shear reaction on the top block over L and sigma_N the
+measured normal stress; compaction is the loss of layer thickness since the start of shear over
+that thickness; the inertial number I = gamma_dot d50 sqrt(rho / sigma_N), gamma_dot = V3 / h.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from gouge_warp.config import Param
+from gouge_warp.damage import DamageCounter
+from gouge_warp.laws import ContactLaw
+from gouge_warp.model import ContactOptions, ModelBuilder
+from gouge_warp.simulator import Simulator, check_initial_overlaps
+
+from .base import Scene, SeriesWriter
+
+
+class ShearScene(Scene):
+    name = "shear"
+    scene_params = [
+        Param("n_grains", 70, "-", 1, 100000, "number of grains", kind=int, low_open=False),
+        Param("d50", 285e-6, "m", 0, None, "median (area-weighted) grain diameter"),
+        Param("subgrain_size", 28.5e-6, "m", 0, None, "mean subgrain diameter"),
+        Param("layer_thickness", 3e-3, "m", 0, None, "mean free thickness of the layer"),
+        Param("period_length", 2e-3, "m", 0, None, "length of the periodic domain along x"),
+        Param("tooth_height", 1e-3, "m", 0, None, "tooth height", low_open=False),
+        Param("tooth_spacing", 2e-3, "m", 0, None, "tooth spacing"),
+        Param("tooth_base_width", 1e-3, "m", 0, None, "tooth width at its base"),
+        Param("tooth_tip_width", 0.2e-3, "m", 0, None, "tooth width at its tip", low_open=False),
+        Param("block_thickness", 0.5e-3, "m", 0, None, "slab thickness of each block"),
+        Param("normal_stress", 40e6, "Pa", 0, None, "target normal stress sigma_N"),
+        Param("shear_velocity", 1.0, "m/s", 0, 100, "shear velocity of the top block (V3)"),
+        Param("shear_displacement", 2.5e-3, "m", 0, None, "shear displacement to reach"),
+        Param("ramp_time", 5e-5, "s", 0, None, "duration of the normal-stress ramp"),
+        Param("hold_window", 1e-5, "s", 0, None, "window of the steady-compaction test"),
+        Param("hold_tolerance", 1e-4, "-", 0, 1, "relative thickness change allowed over one window"),
+        Param("max_hold_time", 2e-4, "s", 0, None, "longest hold"),
+        Param("servo_steps", 400.0, "steps", 10, None, "servo block period against its face stiffness"),
+        Param("servo_damping", 0.5, "-", 0, 10, "servo damping, fraction of critical against the face stiffness",
+              low_open=False),
+        Param("record_displacement", 2.5e-6, "m", 0, None, "shear displacement between records"),
+        Param("map_displacements", "0,0.5e-3,1.5e-3,2.5e-3", kind=str, doc="displacements of the maps (m)"),
+    ]
+    common_overrides = dict(k_n=1.3e15, k_t=1.3e15, k_bond=1.3e15, t_bond=300e6, c_bond=300e6, gap_ini=6e-9)
+    presets = {
+        "reference": dict(),
+        "small": dict(n_grains=6, d50=200e-6, subgrain_size=60e-6, layer_thickness=0.6e-3, period_length=1.0e-3,
+                      tooth_height=0.15e-3, tooth_spacing=1.0e-3, tooth_base_width=0.4e-3, tooth_tip_width=0.1e-3,
+                      block_thickness=0.2e-3, shear_displacement=0.2e-3, ramp_time=2e-5, hold_window=5e-6,
+                      max_hold_time=4e-5, record_displacement=1e-6, map_displacements="0,0.1e-3,0.2e-3"),
+    }
+    default_preset = "reference"
+    series_columns = {
+        "time": "s", "phase": "-", "shear_displacement": "m", "friction": "-", "shear_stress": "Pa",
+        "normal_stress": "Pa", "target_stress": "Pa", "servo_error": "Pa", "layer_thickness": "m",
+        "compaction": "-", "damage": "-", "damage_relative": "-", "inertial_number": "-", "broken_bonds": "-",
+    }
+    PHASES = ("ramp", "hold", "shear")
+
+    # -- build --------------------------------------------------------------------------------
+    def build(self) -> None:
+        from gouge_warp.geometry.presets import shear_sample
+
+        c = self.config
+        self.sample = s = shear_sample(
+            n_grains=c["n_grains"], d50=c["d50"], subgrain_size=c["subgrain_size"],
+            layer_thickness=c["layer_thickness"], period_length=c["period_length"], tooth_height=c["tooth_height"],
+            tooth_spacing=c["tooth_spacing"], seed=c["seed"], tooth_base_width=c["tooth_base_width"],
+            tooth_tip_width=c["tooth_tip_width"], block_thickness=c["block_thickness"],
+            lattice_noise=c["lattice_noise"], gap_ini=c["gap_ini"])
+        L = c["period_length"]
+        b = ModelBuilder(periodic_x=(0.0, L))
+        for k, poly in enumerate(s.polygons):
+            b.add_body(poly, density=c["density"], grain=int(s.grain_id[k]), name=f"subgrain {k}")
+        b.add_bonds(s.bonds)
+        self.bottom = b.add_wall(s.walls["bottom_block"], name="bottom block", periodic_span=True)
+        self.top = b.add_wall(s.walls["top_block"], motion="servo", name="top block", periodic_span=True)
+        y0, y1 = s.domain["y0"], s.domain["y1"]
+        t = c["block_thickness"]
+        b.set_domain(0.0, y0 - t, L, y1 + t)
+        law = ContactLaw(**c.law_dict())
+        self.model = b.finalize(law, device=self.device, precision=c["precision"],
+                                options=ContactOptions(node_spacing=c["node_spacing"]))
+        overlaps = check_initial_overlaps(self.model)
+        if overlaps:
+            a, bn, g = overlaps[0]
+            raise ValueError(f"initial overlap of {g:.3g} m between {a} and {bn} ({len(overlaps)} pairs)")
+        self.sim = Simulator(self.model, dt_safety=c["dt_safety"], check_interval=c["check_interval"])
+        self.state, self.control = self.model.state(), self.model.control()
+        self.L = L
+        k_face = 2.0 * law.k_n * L
+        tau = c["servo_steps"] * self.sim.dt / (2 * math.pi)
+        self.servo_mass = k_face * tau * tau
+        self.servo_c = c["servo_damping"] * 2.0 * math.sqrt(self.servo_mass * k_face)
+        self.control.set_servo(self.top, force_y=0.0, mass=self.servo_mass, damping=self.servo_c)
+        self.control.set_wall_velocity(self.top, 0.0, 0.0, 0.0)
+        self.damage = DamageCounter(self.model)
+        self.base_gap = float(self.model.q0_np[self.top, 1] - self.model.q0_np[self.bottom, 1])
+        self.h_initial = s.info.get("layer", {}).get("layer_thickness", c["layer_thickness"])
+        self.phase = "ramp"
+        self.t = 0.0
+        self.t_phase = 0.0
+        self.disp = 0.0
+        self.h_shear = None
+        self.hold_ref = None
+        self.sigma = 0.0
+        self.target = 0.0
+        self.errors: list[float] = []
+        self.max_inertial = 0.0
+        self.steps_per_record = max(1, int(round(c["record_displacement"] / (c["shear_velocity"] * self.sim.dt))))
+        try:
+            self.map_disps = sorted(float(v) for v in str(c["map_displacements"]).split(",") if v.strip())
+        except ValueError:
+            raise ValueError(f"map_displacements must be comma-separated numbers, got {c['map_displacements']!r}") from None
+        self.maps: list = []
+
+    # -- helpers ------------------------------------------------------------------------------
+    def thickness(self) -> float:
+        """Current mean layer thickness: the initial one plus the top block's vertical motion."""
+        q = self.state.body_q.numpy()
+        gap = float(q[self.top, 1] - q[self.bottom, 1])
+        return self.h_initial + (gap - self.base_gap)
+
+    def _set_target(self, sigma: float) -> None:
+        self.target = sigma
+        self.control.wall_force_np[self.top, 1] = -sigma * self.L
+        self.control._push()
+
+    # -- loop -----------------------------------------------------------------------------------
+    def next_chunk(self) -> int:
+        c = self.config
+        if self.phase == "ramp":
+            self._set_target(c["normal_stress"] * min(1.0, (self.t_phase + self.steps_per_record * self.sim.dt)
+                                                       / c["ramp_time"]))
+        return self.steps_per_record
+
+    def record(self) -> dict:
+        c = self.config
+        dt_chunk = self.steps_per_record * self.sim.dt
+        self.t += dt_chunk
+        self.t_phase += dt_chunk
+        if self.phase == "shear":
+            self.disp += c["shear_velocity"] * dt_chunk
+        f = self.state.body_f_last.numpy()
+        self.sigma = float(f[self.top, 1]) / self.L
+        tau = -float(f[self.top, 0]) / self.L
+        h = self.thickness()
+        err = self.sigma - self.target
+        row = dict(time=self.t, phase=self.PHASES.index(self.phase), shear_displacement=self.disp,
+                   friction=tau / self.sigma if self.sigma > 0 else float("nan"), shear_stress=tau,
+                   normal_stress=self.sigma, target_stress=self.target, servo_error=err, layer_thickness=h,
+                   compaction=(self.h_shear - h) / self.h_shear if self.h_shear else 0.0,
+                   damage=self.damage.sample(self.state),
+                   damage_relative=self.damage.sample(self.state, relative=True) if self.h_shear else 0.0,
+                   inertial_number=float("nan"),
+                   broken_bonds=int(self.model.n_bonds - self.state.bond_intact.numpy()[: self.model.n_bonds].sum()))
+        if self.phase == "shear":
+            self.errors.append(err)
+            if self.sigma > 0:
+                inertial = (c["shear_velocity"] / h) * c["d50"] * math.sqrt(c["density"] / self.sigma)
+                row["inertial_number"] = inertial
+                if inertial > 1e-3 and self.max_inertial <= 1e-3:
+                    self.log.warning("inertial number %.2e exceeds 1e-3 at %.3g m of shear: not quasi-static",
+                                     inertial, self.disp)
+                self.max_inertial = max(self.max_inertial, inertial)
+            while self.map_disps and self.disp >= self.map_disps[0] - 1e-12:
+                self.maps.append((self.map_disps.pop(0), self.state.body_q.numpy().copy(),
+                                  self.damage.subgrain(self.state, relative=True), self._force_chains()))
+        self._advance_phase(h)
+        return row
+
+    def _advance_phase(self, h: float) -> None:
+        c = self.config
+        if self.phase == "ramp" and self.t_phase >= c["ramp_time"]:
+            self._set_target(c["normal_stress"])
+            self.phase, self.t_phase, self.hold_ref = "hold", 0.0, (0.0, h)
+            self.log.info("normal stress reached %.3g Pa at t = %.3g s; holding", self.sigma, self.t)
+        elif self.phase == "hold":
+            t_ref, h_ref = self.hold_ref
+            if self.t_phase - t_ref >= c["hold_window"]:
+                steady = abs(h - h_ref) <= c["hold_tolerance"] * h
+                if steady or self.t_phase >= c["max_hold_time"]:
+                    if not steady:
+                        self.log.warning("compaction not steady after max_hold_time = %.3g s; shearing anyway",
+                                         c["max_hold_time"])
+                    self.phase, self.t_phase = "shear", 0.0
+                    self.h_shear = h
+                    self.damage.reset(self.state)
+                    self.control.set_wall_velocity(self.top, c["shear_velocity"], 0.0, 0.0)
+                    self.log.info("compaction steady (h = %.6g m); shearing at %.3g m/s", h, c["shear_velocity"])
+                    if self.map_disps and self.map_disps[0] <= 0.0:
+                        self.maps.append((self.map_disps.pop(0), self.state.body_q.numpy().copy(),
+                                          self.damage.subgrain(self.state, relative=True), self._force_chains()))
+                else:
+                    self.hold_ref = (self.t_phase, h)
+
+    def done(self) -> bool:
+        return self.phase == "shear" and self.disp >= self.config["shear_displacement"] - 1e-15
+
+    def progress_fraction(self) -> float:
+        return min(1.0, self.disp / self.config["shear_displacement"])
+
+    def progress_text(self) -> str:
+        return f"{self.phase} disp {self.disp * 1e3:.3f} mm sigma_N {self.sigma / 1e6:.1f} MPa"
+
+    def _force_chains(self):
+        """Centroid-to-centroid segments of every loaded contact pair with their normal force (N/m)."""
+        m = self.model
+        part = self.state.slot_partner.numpy()
+        fn = self.state.slot_fn.numpy()
+        a = np.repeat(m.node_body_np, m.slots)
+        sel = (part >= 0) & (fn > 0)
+        pa, pb, f = a[sel], part[sel], fn[sel]
+        key = np.minimum(pa, pb).astype(np.int64) * m.n_bodies + np.maximum(pa, pb)
+        uk, inv = np.unique(key, return_inverse=True)
+        force = np.bincount(inv, weights=f)
+        i, j = uk // m.n_bodies, uk % m.n_bodies
+        q = self.state.body_q.numpy()
+        keep = (m.body_kinematic_np[i] == 0) & (m.body_kinematic_np[j] == 0)
+        p0, p1 = q[i[keep], :2], q[j[keep], :2].copy()
+        p1[:, 0] -= self.L * np.round((p1[:, 0] - p0[:, 0]) / self.L)
+        return np.stack([p0, p1], axis=1), force[keep]
+
+    # -- products -------------------------------------------------------------------------------
+    def summary(self, series: SeriesWriter) -> dict:
+        phase = series.array("phase")
+        sh = phase == 2
+        disp, mu = series.array("shear_displacement")[sh], series.array("friction")[sh]
+        comp, dmg = series.array("compaction")[sh], series.array("damage")
+        err = np.array(self.errors)
+        out = dict(n_grains=self.sample.n_grains, n_subgrains=self.model.n_dynamic, n_bonds=self.model.n_bonds,
+                   dt_s=self.sim.dt, servo_mass_kg_per_m=self.servo_mass, servo_damping_ns_per_m2=self.servo_c,
+                   initial_layer_thickness_m=self.h_initial, shear_start_thickness_m=self.h_shear,
+                   solid_fraction=self.sample.solid_fraction)
+        if len(mu):
+            k = int(np.nanargmax(mu))
+            last = disp >= 0.6 * disp[-1]
+            out |= dict(peak_friction=float(mu[k]), peak_friction_displacement_m=float(disp[k]),
+                        steady_friction=float(np.nanmean(mu[last])), final_compaction=float(comp[-1]),
+                        final_damage=float(dmg[-1]),
+                        final_damage_relative=float(series.array("damage_relative")[-1]),
+                        max_inertial_number=self.max_inertial,
+                        quasi_static=bool(self.max_inertial <= 1e-3),
+                        servo_rms_error_pa=float(np.sqrt(np.mean(err**2))), servo_max_error_pa=float(np.abs(err).max()),
+                        servo_rms_error_relative=float(np.sqrt(np.mean(err**2)) / self.config["normal_stress"]))
+        if self.max_inertial > 1e-3:
+            out["warning"] = f"inertial number reached {self.max_inertial:.2e} > 1e-3: the shear is not quasi-static"
+        return out
+
+    def plots(self, run_dir: Path, series: SeriesWriter) -> None:
+        from gouge_warp.io.plots import plot_bodies, plot_curves
+
+        sh = series.array("phase") == 2
+        d = series.array("shear_displacement")[sh] * 1e3
+        plot_curves(run_dir / "friction.png", d, {"friction tau/sigma_N": series.array("friction")[sh]},
+                    xlabel="shear displacement (mm)", title="macroscopic friction")
+        plot_curves(run_dir / "compaction.png", d, {"compaction": series.array("compaction")[sh]},
+                    xlabel="shear displacement (mm)", title="compaction (thickness loss / thickness at shear start)")
+        plot_curves(run_dir / "damage.png", d, {"damage (absolute)": series.array("damage")[sh],
+                                                "damage (since shear start)": series.array("damage_relative")[sh]},
+                    xlabel="shear displacement (mm)", title="average subgrain damage")
+        plot_curves(run_dir / "servo.png", series.array("time"),
+                    {"normal stress (MPa)": series.array("normal_stress") / 1e6,
+                     "target (MPa)": series.array("target_stress") / 1e6}, xlabel="time (s)", title="normal-stress servo")
+        for disp, q, dmg, (segs, force) in self.maps:
+            tag = f"{disp * 1e3:.2f}mm"
+            plot_bodies(run_dir / f"damage_map_{tag}.png", self.model, q, dmg, "damage since shear start",
+                        f"shear displacement {disp * 1e3:.2f} mm", vmin=0, vmax=1)
+            if len(force):
+                w = 0.3 + 3.0 * force / force.max()
+                import matplotlib
+
+                colours = matplotlib.colormaps["inferno"](force / force.max())
+                plot_bodies(run_dir / f"force_chains_{tag}.png", self.model, q, None, "", f"contact forces, "
+                            f"{disp * 1e3:.2f} mm (max {force.max():.3g} N/m)", lines=[(segs, w, colours)])
