@@ -341,10 +341,13 @@ class Model:
         # "lost" when its node leaves the detection range.
         opening = min(1.05 * (law.gap_ini + law.bond_opening), 0.25 * m.median_segment) if law.bonded else 0.0
         m.detection = m.contact_margin + opening
-        # deeper candidates are ignored (a far-side segment must never be taken for the near one);
-        # the law keeps real overlaps near 1 % of a subgrain
-        m.penetration_limit = 0.05 * m.min_size
-        m.inflate = max(m.detection, m.penetration_limit) + m.skin
+        # Real overlaps stay near 1 % of a subgrain, a few % under concentrated loads (a platen on
+        # a disc's first subgrain). An overlap beyond overlap_limit stops the run (the next steps
+        # could tunnel); candidates deeper than penetration_limit are not contacts at all (a
+        # far-side segment must never be taken for the near one). The grid covers overlap_limit.
+        m.overlap_limit = 0.1 * m.median_size
+        m.penetration_limit = 0.2 * m.median_size
+        m.inflate = max(m.detection, m.overlap_limit) + m.skin
         m.runaway_step = 0.1 * m.median_size
         m.slots = int(opt.slots_per_node)
 

@@ -21,6 +21,7 @@ from .kernels.types import (
     STATUS_BAD_BODY,
     STATUS_BAD_STEP,
     STATUS_CELL_OVERFLOW,
+    STATUS_DEEP_PENETRATION,
     STATUS_EVENT_OVERFLOW,
     STATUS_NEEDED_CELL,
     STATUS_NEEDED_SLOTS,
@@ -30,6 +31,7 @@ from .kernels.types import (
 )
 
 TIE_EPS = 1e-6  # relative facing tie-break in the narrowphase (m per m of segment length)
+GRAPH_STEPS = 16  # steps per captured CUDA graph
 
 
 def update_node_frames(model, state) -> None:
@@ -142,7 +144,8 @@ class Simulator:
         launches = _grid_launches(m, state) + [_narrow_launch(m, state)]
         launches.append((law, m.n_nodes, [
             m.node_body, m.node_prev, m.node_next, m.seg_length, m.body_inv_mass, m.bond_gap0, m.slots,
-            s(c["k_n"]), s(c["k_t"]), s(c["mu"]), s(c["gamma"]), s(c["k_bond"]), s(c["t_pass"]), s(c["c_pass"]), s(dt),
+            s(c["k_n"]), s(c["k_t"]), s(c["mu"]), s(c["gamma"]), s(c["k_bond"]), s(c["t_pass"]), s(c["c_pass"]),
+            s(m.overlap_limit), s(dt),
             state.body_qd, state.node_offset, state.c_partner, state.c_gap, state.c_normal, state.c_arm_b,
             state.c_tangential, state.c_bond, state.step_index,
             state.slot_partner, state.slot_tangential, state.slot_bond, state.slot_fn, state.slot_ft, state.slot_lc,
@@ -167,15 +170,22 @@ class Simulator:
             launches = self._launch_list(state, control, dt)
             dev = self.model.device
             if self.use_graph:
+                for kern, _, _ in launches:  # compile before capturing: no module load inside a graph
+                    wp.load_module(kern.module, device=dev)
                 wp.synchronize_device(dev)
-                with wp.ScopedCapture(device=dev) as cap:
-                    for kern, dim, inputs in launches:
-                        wp.launch(kern, dim=dim, inputs=inputs, device=dev)
-                graph = cap.graph
+                graphs = {}
+                for k in (GRAPH_STEPS, 1):  # one graph of GRAPH_STEPS steps amortises the replay call
+                    with wp.ScopedCapture(device=dev, force_module_load=False) as cap:
+                        for _ in range(k):
+                            for kern, dim, inputs in launches:
+                                wp.launch(kern, dim=dim, inputs=inputs, device=dev)
+                    graphs[k] = cap.graph
 
-                def runner(n, graph=graph):
-                    for _ in range(n):
-                        wp.capture_launch(graph)
+                def runner(n, graphs=graphs):
+                    for _ in range(n // GRAPH_STEPS):
+                        wp.capture_launch(graphs[GRAPH_STEPS])
+                    for _ in range(n % GRAPH_STEPS):
+                        wp.capture_launch(graphs[1])
             else:
                 cmds = [wp.launch(k, dim=d, inputs=i, device=dev, record_cmd=True) for k, d, i in launches]
 
@@ -220,6 +230,14 @@ class Simulator:
                 f"{m.body_names[b]} (body {b}) showed {what} at step {int(st[STATUS_BAD_STEP])}: the integration "
                 f"blew up. Likely causes: dt = {self.dt:.3e} s too large for the stiffest contact (critical estimate "
                 f"{m.dt_critical:.3e} s), a deep initial overlap, or an imposed wall velocity that is too fast")
+        if flags & STATUS_DEEP_PENETRATION:
+            b = int(st[STATUS_BAD_BODY])
+            raise InstabilityError(
+                f"{m.body_names[b]} (body {b}): a contact overlap exceeded the limit "
+                f"({m.overlap_limit:.3g} m, 10 % of the median subgrain size) at step {int(st[STATUS_BAD_STEP])}: "
+                f"the next steps could tunnel through. "
+                f"Likely causes: a loading velocity too fast for the contact stiffness, dt = {self.dt:.3e} s too "
+                f"large, or an initial overlap")
         if flags & STATUS_SLOT_OVERFLOW:
             raise BufferOverflowError(
                 f"contact slots per node overflowed: a node touched {int(st[STATUS_NEEDED_SLOTS])} partner bodies, "

@@ -22,7 +22,15 @@ import functools
 
 import warp as wp
 
-from .types import BREAK_SHEAR, BREAK_TENSION, STATUS_EVENT_OVERFLOW, types_for
+from .types import (
+    BREAK_SHEAR,
+    BREAK_TENSION,
+    STATUS_BAD_BODY,
+    STATUS_BAD_STEP,
+    STATUS_DEEP_PENETRATION,
+    STATUS_EVENT_OVERFLOW,
+    types_for,
+)
 
 
 @functools.cache
@@ -74,6 +82,7 @@ def build(precision: str, bonded: bool):
         k_bond: scalar,
         t_pass: scalar,
         c_pass: scalar,
+        overlap_limit: scalar,
         dt: scalar,
         # State in:
         body_qd: wp.array(dtype=vec3),
@@ -191,6 +200,11 @@ def build(precision: str, bonded: bool):
                     ct = scalar(2.0) * gamma * wp.sqrt(m_eff * k_t * lc)
                     ft = ft + ct * vt
                 wp.atomic_min(min_gap, 0, gap)
+                if gap < -overlap_limit:
+                    # far beyond what the law allows: the next steps may tunnel through
+                    if (wp.atomic_or(status, 0, STATUS_DEEP_PENETRATION) & STATUS_DEEP_PENETRATION) == 0:
+                        status[STATUS_BAD_BODY] = a
+                        status[STATUS_BAD_STEP] = step_index[0]
             slot_tangential[sl] = delta_t
             slot_bond[sl] = bond
             slot_fn[sl] = fn

@@ -79,9 +79,12 @@ def build(precision: str, periodic: bool):
         q = q + v * dt
         if wp.static(periodic):
             if body_kinematic[b] == 0:
-                q = vec3(period_x0 + wp.mod(q[0] - period_x0, period), q[1], q[2])
-                if q[0] >= period_x0 + period:
-                    q = vec3(q[0] - period, q[1], q[2])
+                r = wp.mod(q[0] - period_x0, period)  # keeps the sign of its argument
+                if r < scalar(0.0):
+                    r = r + period
+                if r >= period:
+                    r = r - period
+                q = vec3(period_x0 + r, q[1], q[2])
             else:
                 # walls span the period: keep them near the domain without a jump
                 if q[0] - period_x0 > scalar(1.5) * period:

@@ -141,11 +141,13 @@ def build(precision: str, periodic: bool):
             tang = e / seg_len
             nrm = vec2(tang[1], -tang[0])
             gap = -wp.dot(d0, nrm)
-            if gap > detection or gap < -penetration_limit:
+            if gap > detection:
                 continue
             facing = wp.dot(nrm, nv)
             if facing >= scalar(0.0):
                 continue
+            if gap < -penetration_limit:
+                continue  # too deep to trust (it may be B's far side, seen through A)
             score = wp.abs(gap) + tie_eps * seg_len * (scalar(1.0) + facing)
             # find this partner's slot, or open one
             slot = int(-1)

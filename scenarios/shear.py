@@ -1,11 +1,14 @@
 """Direct shear of a fault gouge between toothed blocks, periodic along x, under a constant
 normal stress (SCENARIOS.md C).
 
-Phases: ``ramp`` (the target normal stress grows linearly to ``normal_stress`` over
+Phases: ``approach`` (the top block moves down at ``approach_velocity`` until the gouge
+resists with 1 % of the target stress: a loose packing is not left to fall under the servo),
+``ramp`` (the target normal stress grows linearly to ``normal_stress`` over
 ``ramp_time``), ``hold`` (until compaction is steady: the layer thickness changes by less than
 ``hold_tolerance`` of itself over ``hold_window``, after at least one window and at most
 ``max_hold_time``), ``shear`` (the top block moves at ``shear_velocity`` to
-``shear_displacement`` while the servo keeps the normal stress).
+``shear_displacement`` while the servo keeps the normal stress). The hold also requires the
+measured normal stress to be within ``servo_tolerance`` of the target at the end of the window.
 
 Servo: the top block's vertical motion is force-driven, M dv/dt = F_gouge - sigma_N L - c v.
 Its mass and damping come from the stiffness of its face, K = 2 k_n L (both passes over the
@@ -51,23 +54,26 @@ class ShearScene(Scene):
         Param("normal_stress", 40e6, "Pa", 0, None, "target normal stress sigma_N"),
         Param("shear_velocity", 1.0, "m/s", 0, 100, "shear velocity of the top block (V3)"),
         Param("shear_displacement", 2.5e-3, "m", 0, None, "shear displacement to reach"),
+        Param("approach_velocity", 0.5, "m/s", 0, 100, "top block velocity until it touches the gouge"),
         Param("ramp_time", 5e-5, "s", 0, None, "duration of the normal-stress ramp"),
         Param("hold_window", 1e-5, "s", 0, None, "window of the steady-compaction test"),
         Param("hold_tolerance", 1e-4, "-", 0, 1, "relative thickness change allowed over one window"),
         Param("max_hold_time", 2e-4, "s", 0, None, "longest hold"),
         Param("servo_steps", 400.0, "steps", 10, None, "servo block period against its face stiffness"),
-        Param("servo_damping", 0.5, "-", 0, 10, "servo damping, fraction of critical against the face stiffness",
+        Param("servo_damping", 0.2, "-", 0, 10, "servo damping, fraction of critical against the face stiffness",
               low_open=False),
+        Param("servo_tolerance", 0.05, "-", 0, 1, "hold ends only with the stress within this fraction of the target"),
         Param("record_displacement", 2.5e-6, "m", 0, None, "shear displacement between records"),
         Param("map_displacements", "0,0.5e-3,1.5e-3,2.5e-3", kind=str, doc="displacements of the maps (m)"),
     ]
     common_overrides = dict(k_n=1.3e15, k_t=1.3e15, k_bond=1.3e15, t_bond=300e6, c_bond=300e6, gap_ini=6e-9)
     presets = {
         "reference": dict(),
-        "small": dict(n_grains=6, d50=200e-6, subgrain_size=60e-6, layer_thickness=0.6e-3, period_length=1.0e-3,
-                      tooth_height=0.15e-3, tooth_spacing=1.0e-3, tooth_base_width=0.4e-3, tooth_tip_width=0.1e-3,
-                      block_thickness=0.2e-3, shear_displacement=0.2e-3, ramp_time=2e-5, hold_window=5e-6,
-                      max_hold_time=4e-5, record_displacement=1e-6, map_displacements="0,0.1e-3,0.2e-3"),
+        "small": dict(n_grains=6, d50=180e-6, subgrain_size=60e-6, layer_thickness=0.3e-3, period_length=1.0e-3,
+                      tooth_height=0.1e-3, tooth_spacing=1.0e-3, tooth_base_width=0.4e-3, tooth_tip_width=0.1e-3,
+                      block_thickness=0.2e-3, shear_displacement=0.1e-3, shear_velocity=0.2, ramp_time=2e-5,
+                      hold_window=5e-6, max_hold_time=1e-4, record_displacement=0.5e-6,
+                      map_displacements="0,0.05e-3,0.1e-3"),
     }
     default_preset = "reference"
     series_columns = {
@@ -75,7 +81,7 @@ class ShearScene(Scene):
         "normal_stress": "Pa", "target_stress": "Pa", "servo_error": "Pa", "layer_thickness": "m",
         "compaction": "-", "damage": "-", "damage_relative": "-", "inertial_number": "-", "broken_bonds": "-",
     }
-    PHASES = ("ramp", "hold", "shear")
+    PHASES = ("approach", "ramp", "hold", "shear")
 
     # -- build --------------------------------------------------------------------------------
     def build(self) -> None:
@@ -112,12 +118,11 @@ class ShearScene(Scene):
         tau = c["servo_steps"] * self.sim.dt / (2 * math.pi)
         self.servo_mass = k_face * tau * tau
         self.servo_c = c["servo_damping"] * 2.0 * math.sqrt(self.servo_mass * k_face)
-        self.control.set_servo(self.top, force_y=0.0, mass=self.servo_mass, damping=self.servo_c)
-        self.control.set_wall_velocity(self.top, 0.0, 0.0, 0.0)
+        self.control.set_wall_velocity(self.top, 0.0, -c["approach_velocity"], 0.0)
         self.damage = DamageCounter(self.model)
         self.base_gap = float(self.model.q0_np[self.top, 1] - self.model.q0_np[self.bottom, 1])
         self.h_initial = s.info.get("layer", {}).get("layer_thickness", c["layer_thickness"])
-        self.phase = "ramp"
+        self.phase = "approach"
         self.t = 0.0
         self.t_phase = 0.0
         self.disp = 0.0
@@ -191,14 +196,23 @@ class ShearScene(Scene):
 
     def _advance_phase(self, h: float) -> None:
         c = self.config
-        if self.phase == "ramp" and self.t_phase >= c["ramp_time"]:
+        if self.phase == "approach" and self.sigma >= 0.01 * c["normal_stress"]:
+            # from here the block is force-driven: the servo takes over at the stress reached
+            self.phase, self.t_phase = "ramp", self.sigma / c["normal_stress"] * c["ramp_time"]
+            self.control.set_wall_velocity(self.top, 0.0, 0.0, 0.0)
+            self.state_qd_zero_top()
+            self.control.set_servo(self.top, force_y=-self.sigma * self.L, mass=self.servo_mass, damping=self.servo_c)
+            self.target = self.sigma
+            self.log.info("top block touched the gouge at t = %.3g s; servo on", self.t)
+        elif self.phase == "ramp" and self.t_phase >= c["ramp_time"]:
             self._set_target(c["normal_stress"])
             self.phase, self.t_phase, self.hold_ref = "hold", 0.0, (0.0, h)
             self.log.info("normal stress reached %.3g Pa at t = %.3g s; holding", self.sigma, self.t)
         elif self.phase == "hold":
             t_ref, h_ref = self.hold_ref
             if self.t_phase - t_ref >= c["hold_window"]:
-                steady = abs(h - h_ref) <= c["hold_tolerance"] * h
+                steady = (abs(h - h_ref) <= c["hold_tolerance"] * h
+                          and abs(self.sigma - self.target) <= c["servo_tolerance"] * self.target)
                 if steady or self.t_phase >= c["max_hold_time"]:
                     if not steady:
                         self.log.warning("compaction not steady after max_hold_time = %.3g s; shearing anyway",
@@ -214,7 +228,15 @@ class ShearScene(Scene):
                 else:
                     self.hold_ref = (self.t_phase, h)
 
+    def state_qd_zero_top(self) -> None:
+        """Stop the top block before the servo takes it over (no carried-over approach speed)."""
+        qd = self.state.body_qd.numpy().copy()
+        qd[self.top] = 0.0
+        self.state.body_qd.assign(qd)
+
     def done(self) -> bool:
+        if self.phase == "approach" and self.thickness() < 0.3 * self.h_initial:
+            raise RuntimeError("the top block came down to 30 % of the layer thickness without meeting the gouge")
         return self.phase == "shear" and self.disp >= self.config["shear_displacement"] - 1e-15
 
     def progress_fraction(self) -> float:
@@ -244,7 +266,7 @@ class ShearScene(Scene):
     # -- products -------------------------------------------------------------------------------
     def summary(self, series: SeriesWriter) -> dict:
         phase = series.array("phase")
-        sh = phase == 2
+        sh = phase == self.PHASES.index("shear")
         disp, mu = series.array("shear_displacement")[sh], series.array("friction")[sh]
         comp, dmg = series.array("compaction")[sh], series.array("damage")
         err = np.array(self.errors)
@@ -270,7 +292,7 @@ class ShearScene(Scene):
     def plots(self, run_dir: Path, series: SeriesWriter) -> None:
         from gouge_warp.io.plots import plot_bodies, plot_curves
 
-        sh = series.array("phase") == 2
+        sh = series.array("phase") == self.PHASES.index("shear")
         d = series.array("shear_displacement")[sh] * 1e3
         plot_curves(run_dir / "friction.png", d, {"friction tau/sigma_N": series.array("friction")[sh]},
                     xlabel="shear displacement (mm)", title="macroscopic friction")

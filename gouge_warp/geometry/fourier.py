@@ -50,7 +50,7 @@ class FourierDescriptors:
     """Fourier shape spectrum of a grain outline (all dimensionless).
 
     Defaults give angular, moderately elongated grains resembling crushed quartz gouge
-    (elongation ~0.21, circularity ~0.8, convexity ~0.94): a visible elongation (D_2 = 0.12),
+    (elongation 0.19 +- 0.03, circularity 0.81, convexity 0.94): a visible elongation (D_2 = 0.12),
     an irregular contour with a few blunt corners (D_3 = 0.06 and a slow decay beta = -0.6
     through the modes 4..7 that set the number and strength of the corners) and a rough small
     scale (D_8 = 0.025, gamma = -2: a spectrum with corners decays about as n^-2, a smooth
@@ -120,16 +120,18 @@ class FourierDescriptors:
 def polygon_area(xy: np.ndarray) -> float:
     """Signed shoelace area (positive for counter-clockwise), m^2."""
     x, y = xy[:, 0], xy[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+    return 0.5 * float(x[:-1] @ y[1:] - x[1:] @ y[:-1] + x[-1] * y[0] - x[0] * y[-1])
 
 
 def polygon_centroid(xy: np.ndarray) -> np.ndarray:
-    """Area centroid of a simple polygon, m."""
-    x, y = xy[:, 0], xy[:, 1]
-    xn, yn = np.roll(x, -1), np.roll(y, -1)
+    """Area centroid of a simple polygon, m (computed about its first vertex for accuracy)."""
+    o = xy[0]
+    rel = xy - o
+    x, y = rel[:, 0], rel[:, 1]
+    xn, yn = np.concatenate([x[1:], x[:1]]), np.concatenate([y[1:], y[:1]])
     cross = x * yn - xn * y
     a = 0.5 * cross.sum()
-    return np.array([((x + xn) * cross).sum(), ((y + yn) * cross).sum()]) / (6.0 * a)
+    return o + np.array([((x + xn) * cross).sum(), ((y + yn) * cross).sum()]) / (6.0 * a)
 
 
 def _resample_closed(curve: np.ndarray, n_vertices: int, start: float = 0.0) -> np.ndarray:
@@ -194,24 +196,25 @@ def grain_outline(
     return xy
 
 
-def _feret(hull_xy: np.ndarray) -> tuple[float, float]:
-    """Minimum (caliper width) and maximum Feret diameters of a convex CCW polygon."""
-    edges = np.roll(hull_xy, -1, axis=0) - hull_xy
-    normals = np.column_stack([-edges[:, 1], edges[:, 0]])
-    normals /= np.linalg.norm(normals, axis=1)[:, None]
-    proj = hull_xy @ normals.T
-    f_min = float((proj.max(axis=0) - proj.min(axis=0)).min())
-    d = hull_xy[:, None, :] - hull_xy[None, :, :]
-    f_max = float(np.sqrt((d**2).sum(-1)).max())
-    return f_min, f_max
+def _min_width_box(hull_xy: np.ndarray) -> tuple[float, float]:
+    """Width W (minimum caliper diameter) of a convex CCW polygon, and its length L measured
+    perpendicular to that width: the sides of its minimum-width bounding rectangle."""
+    edges = np.concatenate([hull_xy[1:], hull_xy[:1]]) - hull_xy
+    t = edges / np.linalg.norm(edges, axis=1)[:, None]
+    n = np.column_stack([-t[:, 1], t[:, 0]])
+    width = (hull_xy @ n.T).max(axis=0) - (hull_xy @ n.T).min(axis=0)
+    k = int(np.argmin(width))
+    along = hull_xy @ t[k]
+    return float(width[k]), float(along.max() - along.min())
 
 
 def shape_descriptors(xy: np.ndarray) -> dict:
     """Shape descriptors of a simple polygon (k, 2).
 
-    elongation: 1 - F_min / F_max (minimum caliper width over maximum Feret diameter); 0 for
-        a disc, 2 D_2 / (1 + D_2) for a pure D_2 outline.
-    aspect_ratio: F_min / F_max.
+    elongation: 1 - W / L, with W the minimum caliper width and L the length perpendicular
+        to it (sides of the minimum-width bounding rectangle); 0 for a disc or a square,
+        about 2 D_2 / (1 + D_2) for a pure D_2 outline.
+    aspect_ratio: W / L.
     circularity: 4 pi A / P^2 (isoperimetric ratio; 1 for a disc, lower for elongated or
         rough outlines).
     convexity: A / A_hull (solidity; 1 for a convex outline).
@@ -221,10 +224,12 @@ def shape_descriptors(xy: np.ndarray) -> dict:
     area = poly.area
     hull = shapely.convex_hull(poly)
     hull_xy = np.asarray(hull.exterior.coords)[:-1]
-    f_min, f_max = _feret(hull_xy)
+    if shapely.Polygon(hull_xy).exterior.is_ccw is False:
+        hull_xy = hull_xy[::-1]
+    w, length = _min_width_box(hull_xy)
     return {
-        "elongation": 1.0 - f_min / f_max,
-        "aspect_ratio": f_min / f_max,
+        "elongation": 1.0 - w / length,
+        "aspect_ratio": w / length,
         "circularity": 4.0 * np.pi * area / poly.length**2,
         "convexity": area / hull.area,
         "equivalent_diameter": float(np.sqrt(4.0 * area / np.pi)),

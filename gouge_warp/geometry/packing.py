@@ -1,19 +1,24 @@
-"""Dense, non-overlapping packings of polygonal grains.
+"""Dense, non-overlapping packings of polygonal grains: inflate and relax.
 
-Method: hard-polygon Monte-Carlo compression (documented in docs/geometry.md).
-1. The grains (fixed shapes and sizes, from the target size distribution) are dropped by
-   random sequential addition into an enlarged container (solid fraction ~0.3), largest first.
-2. The container is compressed towards its target size. Each sweep tries
-   - a container move: every grain centre follows the container (an affine map), accepted if
-     nothing overlaps; failing that, a move of the walls alone;
-   - one random translation + rotation per grain, accepted if the grain stays clear of every
-     other grain and wall by at least `gap` (in a layer, upward moves are accepted with
-     probability exp(-dy / bias_length), a mild gravity that carries the free space to the
-     top block).
-   Step sizes adapt to keep moves accepted. The run ends when the container reaches its target,
-   or when it stalls (then a box packing fails and a layer keeps its reached thickness).
-Overlap tests are exact polygon tests (shapely dwithin), with a bounding-circle pre-filter and
-minimum-image copies across a periodic seam.
+Method (docs/geometry.md has the discussion and the measured solid fractions):
+1. The grains (fixed shapes and sizes from the target size distribution, body frame) start
+   shrunk by a common factor s0 (solid fraction ~0.3) at random positions and orientations in
+   the *final* container (random sequential addition, largest first, exact polygon tests).
+2. Inflate and relax. Each iteration computes every overlap (grain-grain and grain-wall, exact
+   polygon intersections from shapely, minimum image across a periodic seam) and moves the
+   grains apart: each overlap region gives a normal (its thin direction, from its second
+   moments) and a depth (area / length), and both grains move by half the depth along it (a
+   wall does not move), with the matching rotation from the lever arm. When the largest
+   overlap is small, all grains grow a little (s -> s (1 + growth)), until s = 1.
+   Growing everywhere at once needs no free volume to travel through the packing, which is
+   what makes compression by a moving wall slow.
+3. At s = 1 the relaxation goes on until no two polygons are closer than `gap`. A layer whose
+   grains cannot be freed at the requested thickness (a jammed packing) has its top block
+   raised by small steps until they can: the reached thickness and solid fraction are
+   reported. A box that cannot hold the grains raises ValueError.
+The overlaps are taken between polygons inflated by about `gap`, and at full size any pair (or
+grain and wall) still closer than `gap` is pushed apart along its shortest connecting line; the
+result is checked exactly (shapely.dwithin) before it is returned.
 """
 
 from __future__ import annotations
@@ -36,7 +41,7 @@ def lognormal_diameters(
 ) -> np.ndarray:
     """n equivalent diameters (m) from a log-normal distribution.
 
-    size_spread: standard deviation of ln(D) (0: all equal).
+    size_spread: standard deviation of ln(D) (0: all equal), in [0, 1].
     d50: the area-weighted (sieve, "mass") median of the returned set, honoured exactly: the
         draws are scaled so that half of the solid area is in grains smaller than d50.
     Draws are stratified (one per quantile band, random within it) so that small sets follow
@@ -58,85 +63,79 @@ def lognormal_diameters(
 
 @dataclass
 class BoxContainer:
-    """A rectangular box [x0, x1] x [y0, y1] with rigid walls (or periodic in x).
-
-    Level 1 is the target box; level L > 1 is the box scaled by L about its centre (periodic:
-    only the height, about y0).
-    """
+    """The box [x0, x1] x [y0, y1] with rigid walls, or periodic in x (walls at y0 and y1)."""
 
     x0: float
     x1: float
     y0: float
     y1: float
     periodic_x: bool = False
+    wall_thickness: float | None = None
 
-    biased = False
+    def __post_init__(self) -> None:
+        if not (self.x1 > self.x0 and self.y1 > self.y0):
+            raise ValueError("the box must have x1 > x0 and y1 > y0")
+        t = self.wall_thickness or 0.5 * max(self.x1 - self.x0, self.y1 - self.y0)
+        w, h = self.x1 - self.x0, self.y1 - self.y0
+        if self.periodic_x:
+            xa, xb = self.x0 - w, self.x1 + w
+            walls = [shapely.box(xa, self.y0 - t, xb, self.y0), shapely.box(xa, self.y1, xb, self.y1 + t)]
+        else:
+            walls = [
+                shapely.box(self.x0 - t, self.y0 - t, self.x1 + t, self.y0),
+                shapely.box(self.x0 - t, self.y1, self.x1 + t, self.y1 + t),
+                shapely.box(self.x0 - t, self.y0, self.x0, self.y1),
+                shapely.box(self.x1, self.y0, self.x1 + t, self.y1),
+            ]
+        self._walls = np.array(walls, dtype=object)
+        shapely.prepare(self._walls)
+        self._h = h
 
     @property
     def period(self) -> float | None:
         return self.x1 - self.x0 if self.periodic_x else None
 
-    def bounds(self, level: float) -> tuple[float, float, float, float]:
-        cx, cy = 0.5 * (self.x0 + self.x1), 0.5 * (self.y0 + self.y1)
-        hx, hy = 0.5 * (self.x1 - self.x0), 0.5 * (self.y1 - self.y0)
+    @property
+    def free_area(self) -> float:
+        return (self.x1 - self.x0) * (self.y1 - self.y0)
+
+    def walls(self) -> np.ndarray:
+        return self._walls
+
+    def random_position(self, rng: np.random.Generator, margin: float) -> np.ndarray:
+        m = min(margin, 0.45 * (self.y1 - self.y0))
         if self.periodic_x:
-            return self.x0, self.x1, self.y0, self.y0 + level * (self.y1 - self.y0)
-        return cx - level * hx, cx + level * hx, cy - level * hy, cy + level * hy
+            return np.array([rng.uniform(self.x0, self.x1), rng.uniform(self.y0 + m, self.y1 - m)])
+        mx = min(margin, 0.45 * (self.x1 - self.x0))
+        return np.array([rng.uniform(self.x0 + mx, self.x1 - mx), rng.uniform(self.y0 + m, self.y1 - m)])
 
-    def target_level(self) -> float:
-        return 1.0
-
-    def free_area(self, level: float) -> float:
-        bx0, bx1, by0, by1 = self.bounds(level)
-        return (bx1 - bx0) * (by1 - by0)
-
-    def level_for_area(self, area: float) -> float:
-        a1 = self.free_area(1.0)
-        return area / a1 if self.periodic_x else math.sqrt(area / a1)
-
-    def walls_clear(self, verts: np.ndarray, poly, level: float, gap: float) -> bool:
-        bx0, bx1, by0, by1 = self.bounds(level)
-        lo, hi = verts.min(axis=0), verts.max(axis=0)
-        if lo[1] < by0 + gap or hi[1] > by1 - gap:
-            return False
-        return self.periodic_x or (lo[0] >= bx0 + gap and hi[0] <= bx1 - gap)
-
-    def map_positions(self, pos: np.ndarray, old: float, new: float) -> np.ndarray:
-        out = pos.copy()
-        if self.periodic_x:
-            out[:, 1] = self.y0 + (pos[:, 1] - self.y0) * (new / old)
-        else:
-            c = np.array([0.5 * (self.x0 + self.x1), 0.5 * (self.y0 + self.y1)])
-            out = c + (pos - c) * (new / old)
-        return out
-
-    def random_position(self, rng: np.random.Generator, level: float, margin: float) -> np.ndarray:
-        bx0, bx1, by0, by1 = self.bounds(level)
-        if self.periodic_x:
-            return np.array([rng.uniform(bx0, bx1), rng.uniform(by0 + margin, by1 - margin)])
-        return np.array([rng.uniform(bx0 + margin, bx1 - margin), rng.uniform(by0 + margin, by1 - margin)])
+    def raise_top(self, fraction: float) -> bool:
+        """A box keeps its size: jammed grains cannot be packed into it."""
+        return False
 
 
 @dataclass
 class LayerContainer:
-    """A periodic-in-x layer between a fixed toothed bottom block (base line at y0) and a
-    toothed top block whose base line is at y = level (the compressible dimension)."""
+    """A periodic-in-x layer between two toothed blocks.
+
+    The bottom block's base line is at y0; the top block's base line is at
+    y0 + thickness + teeth_area / period_length, so that `thickness` is the mean free thickness
+    (free area between the blocks / period_length).
+    """
 
     x0: float
     period_length: float
     y0: float
-    target_thickness: float  # mean free thickness (free area / period_length) at the target
+    thickness: float
     profile: ToothProfile
     block_thickness: float
     bottom_tooth_centre: float
     top_tooth_centre: float
     periodic_x = True
-    biased = True
-    _bottom: object = field(default=None, repr=False)
-    _top_cache: dict = field(default_factory=dict, repr=False)
+    _walls: np.ndarray = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
-        self._bottom = self._block(self.y0, "up", self.bottom_tooth_centre)
+        self._build()
 
     @property
     def period(self) -> float:
@@ -147,8 +146,16 @@ class LayerContainer:
         """Area of the teeth of both blocks within one period, m^2."""
         return 2 * self.profile.teeth_per_period(self.period_length) * self.profile.tooth_area
 
+    @property
+    def top_base_y(self) -> float:
+        return self.y0 + self.thickness + self.teeth_area / self.period_length
+
+    @property
+    def free_area(self) -> float:
+        return self.thickness * self.period_length
+
     def _block(self, base_y: float, facing: str, centre: float):
-        poly = shapely.Polygon(
+        return shapely.Polygon(
             toothed_block(
                 self.profile,
                 x0=self.x0 - self.period_length,
@@ -160,47 +167,30 @@ class LayerContainer:
                 n_periods=3,
             )
         )
-        shapely.prepare(poly)
-        return poly
 
-    def top_block(self, level: float):
-        if level not in self._top_cache:
-            self._top_cache.clear()
-            self._top_cache[level] = self._block(level, "down", self.top_tooth_centre)
-        return self._top_cache[level]
-
-    def target_level(self) -> float:
-        return self.y0 + self.target_thickness + self.teeth_area / self.period_length
-
-    def free_area(self, level: float) -> float:
-        return self.period_length * (level - self.y0) - self.teeth_area
-
-    def level_for_area(self, area: float) -> float:
-        return self.y0 + (area + self.teeth_area) / self.period_length
-
-    def walls_clear(self, verts: np.ndarray, poly, level: float, gap: float) -> bool:
-        lo, hi = verts[:, 1].min(), verts[:, 1].max()
-        h = self.profile.tooth_height
-        if lo < self.y0 + gap or hi > level - gap:
-            return False
-        if lo < self.y0 + h + gap and shapely.dwithin(self._bottom, poly, gap):
-            return False
-        if hi > level - h - gap and shapely.dwithin(self.top_block(level), poly, gap):
-            return False
-        return True
-
-    def map_positions(self, pos: np.ndarray, old: float, new: float) -> np.ndarray:
-        # grains above the bottom tooth crests follow the top block proportionally
-        ref = self.y0 + self.profile.tooth_height
-        out = pos.copy()
-        above = pos[:, 1] > ref
-        out[above, 1] = ref + (pos[above, 1] - ref) * ((new - ref) / (old - ref))
-        return out
-
-    def random_position(self, rng: np.random.Generator, level: float, margin: float) -> np.ndarray:
-        return np.array(
-            [rng.uniform(self.x0, self.x0 + self.period_length), rng.uniform(self.y0 + margin, level - margin)]
+    def _build(self) -> None:
+        self._walls = np.array(
+            [
+                self._block(self.y0, "up", self.bottom_tooth_centre),
+                self._block(self.top_base_y, "down", self.top_tooth_centre),
+            ],
+            dtype=object,
         )
+        shapely.prepare(self._walls)
+
+    def walls(self) -> np.ndarray:
+        return self._walls
+
+    def random_position(self, rng: np.random.Generator, margin: float) -> np.ndarray:
+        m = min(margin, 0.45 * (self.top_base_y - self.y0))
+        return np.array(
+            [rng.uniform(self.x0, self.x0 + self.period_length), rng.uniform(self.y0 + m, self.top_base_y - m)]
+        )
+
+    def raise_top(self, fraction: float) -> bool:
+        self.thickness *= 1.0 + fraction
+        self._build()
+        return True
 
 
 @dataclass
@@ -210,14 +200,13 @@ class Packing:
     positions: (N, 2) world position of each grain's body origin (its centroid), m; in a
         periodic container x is wrapped into [x0, x0 + period).
     angles: (N,) rotation of each grain from its body frame, rad.
-    level: final container level (box: scale, 1 = target; layer: y of the top block base, m).
-    solid_fraction: grain area / free container area at the final level.
-    reached_target: whether the container reached its target level.
+    solid_fraction: grain area / free area of the (final) container.
+    reached_target: False when a layer had to be thickened to free a jammed packing.
+    info: iterations, the final and requested thickness of a layer, ...
     """
 
     positions: np.ndarray
     angles: np.ndarray
-    level: float
     solid_fraction: float
     reached_target: bool
     info: dict
@@ -226,174 +215,226 @@ class Packing:
         return [_place(b, p, a) for b, p, a in zip(bodies, self.positions, self.angles)]
 
 
-def _rot(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s], [s, c]])
+def _place(body: np.ndarray, pos: np.ndarray, ang: float, scale: float = 1.0) -> np.ndarray:
+    c, s = math.cos(ang), math.sin(ang)
+    return (scale * body) @ np.array([[c, s], [-s, c]]) + pos
 
 
-def _place(body: np.ndarray, pos: np.ndarray, ang: float) -> np.ndarray:
-    return body @ _rot(ang).T + pos
+def _moments(parts: np.ndarray):
+    """Area, centroid, unit normal (thin direction) and depth of each polygon in parts."""
+    coords, idx = shapely.get_coordinates(shapely.get_exterior_ring(parts), return_index=True)
+    # edges between consecutive coordinates of the same ring (rings are closed)
+    same = idx[1:] == idx[:-1]
+    x0, y0 = coords[:-1][same].T
+    x1, y1 = coords[1:][same].T
+    ring = idx[:-1][same]
+    n = len(parts)
+    cross = x0 * y1 - x1 * y0
+
+    def acc(v):
+        return np.bincount(ring, weights=v, minlength=n)
+
+    a = acc(cross) / 2.0
+    sa = np.where(a == 0, 1.0, a)
+    cx = acc((x0 + x1) * cross) / (6.0 * sa)
+    cy = acc((y0 + y1) * cross) / (6.0 * sa)
+    ixx = acc((x0 * x0 + x0 * x1 + x1 * x1) * cross) / (12.0 * sa) - cx * cx
+    iyy = acc((y0 * y0 + y0 * y1 + y1 * y1) * cross) / (12.0 * sa) - cy * cy
+    ixy = acc((x0 * y1 + 2 * x0 * y0 + 2 * x1 * y1 + x1 * y0) * cross) / (24.0 * sa) - cx * cy
+    # eigen-decomposition of the 2x2 covariance [[ixx, ixy], [ixy, iyy]]
+    half_tr = 0.5 * (ixx + iyy)
+    disc = np.sqrt(np.maximum(0.25 * (ixx - iyy) ** 2 + ixy**2, 0.0))
+    lam_max = half_tr + disc
+    # tangent = eigenvector of lam_max; normal = its perpendicular
+    tx, ty = ixy, lam_max - ixx
+    flat = np.hypot(tx, ty) < 1e-300
+    tx = np.where(flat, np.where(ixx >= iyy, 1.0, 0.0), tx)
+    ty = np.where(flat, np.where(ixx >= iyy, 0.0, 1.0), ty)
+    norm = np.hypot(tx, ty)
+    nx, ny = -ty / norm, tx / norm
+    length = np.sqrt(12.0 * np.maximum(lam_max, 0.0))
+    depth = np.abs(a) / np.maximum(length, np.sqrt(np.abs(a)) + 1e-300)
+    return np.abs(a), np.column_stack([cx, cy]), np.column_stack([nx, ny]), depth
 
 
-class _HardPolygonMC:
-    def __init__(self, bodies, container, rng, gap, bias_length):
+class _Relaxer:
+    def __init__(self, bodies, container, rng, gap):
         self.bodies = [np.asarray(b, dtype=np.float64) for b in bodies]
-        self.n = len(bodies)
+        self.n = len(self.bodies)
         self.radius = np.array([np.hypot(*b.T).max() for b in self.bodies])
-        self.size = np.array([math.sqrt(4 * polygon_area(b) / math.pi) for b in self.bodies])
+        self.size = np.array([math.sqrt(4.0 * polygon_area(b) / math.pi) for b in self.bodies])
+        self.gyration2 = np.array([np.mean((b**2).sum(1)) for b in self.bodies])
         self.container = container
+        self.period = container.period
         self.rng = rng
         self.gap = gap
-        self.bias_length = bias_length
-        self.period = container.period
         self.pos = np.zeros((self.n, 2))
         self.ang = np.zeros(self.n)
-        self.placed = np.zeros(self.n, dtype=bool)
-        self.verts = [None] * self.n
-        self.polys = np.empty(self.n, dtype=object)
 
-    # --- geometry -------------------------------------------------------------------------
-    def _offsets(self, p: np.ndarray, idx: np.ndarray) -> np.ndarray:
-        """Image offsets (added to the other grains) giving the minimum image."""
-        off = np.zeros((len(idx), 2))
-        if self.period is not None:
-            dx = self.pos[idx, 0] - p[0]
-            off[:, 0] = -self.period * np.round(dx / self.period)
-        return off
+    def _polys(self, scale: float, inflate: float) -> tuple[list[np.ndarray], np.ndarray]:
+        """World polygons at the current poses; each scaled so that its outline moves out by
+        about `inflate`."""
+        verts = [
+            _place(b, p, a, scale * (1.0 + inflate / (0.5 * d)))
+            for b, p, a, d in zip(self.bodies, self.pos, self.ang, self.size * scale)
+        ]
+        return verts, np.array([shapely.polygons(v) for v in verts], dtype=object)
 
-    def _clear_of_grains(self, i: int, p: np.ndarray, verts: np.ndarray, poly) -> bool:
-        others = np.nonzero(self.placed)[0]
-        others = others[others != i]
-        if not len(others):
-            return True
-        off = self._offsets(p, others)
-        d = np.hypot(*(self.pos[others] + off - p).T)
-        near = d < self.radius[others] + self.radius[i] + self.gap
-        if not near.any():
-            return True
-        idx, off = others[near], off[near]
-        for shift in np.unique(off[:, 0]):
-            sel = idx[off[:, 0] == shift]
-            test = poly if shift == 0 else shapely.polygons(verts - [shift, 0.0])
-            if shapely.dwithin(test, self.polys[sel], self.gap).any():
-                return False
-        return True
-
-    def _wrap(self, p: np.ndarray) -> np.ndarray:
-        if self.period is not None:
-            x0 = self.container.x0
-            p = p.copy()
-            p[0] = x0 + (p[0] - x0) % self.period
-        return p
-
-    def _try(self, i: int, p: np.ndarray, a: float, level: float) -> bool:
-        p = self._wrap(p)
-        verts = _place(self.bodies[i], p, a)
-        poly = shapely.polygons(verts)
-        if not self.container.walls_clear(verts, poly, level, self.gap):
-            return False
-        if not self._clear_of_grains(i, p, verts, poly):
-            return False
-        self.pos[i], self.ang[i], self.verts[i], self.polys[i] = p, a, verts, poly
-        self.placed[i] = True
-        return True
-
-    def _all_clear(self, pos: np.ndarray, level: float) -> bool:
-        """Whether all grains at pos (same angles) are clear of each other and the walls."""
-        verts = [_place(b, p, a) for b, p, a in zip(self.bodies, pos, self.ang)]
-        polys = np.array([shapely.polygons(v) for v in verts], dtype=object)
-        for v, poly in zip(verts, polys):
-            if not self.container.walls_clear(v, poly, level, self.gap):
-                return False
-        diff = pos[:, None, :] - pos[None, :, :]
+    def _pairs(self, scale: float, reach_extra: float):
+        diff = self.pos[:, None, :] - self.pos[None, :, :]
         if self.period is not None:
             diff[..., 0] -= self.period * np.round(diff[..., 0] / self.period)
         dist = np.hypot(diff[..., 0], diff[..., 1])
-        reach = self.radius[:, None] + self.radius[None, :] + self.gap
+        reach = scale * (self.radius[:, None] + self.radius[None, :]) + reach_extra
         ii, jj = np.nonzero(np.triu(dist < reach, 1))
-        if len(ii):
-            shift = (pos[ii, 0] - pos[jj, 0]) - diff[ii, jj, 0]  # image offset of j
-            moved = np.array(
-                [polys[j] if s == 0 else shapely.polygons(verts[j] + [s, 0.0]) for j, s in zip(jj, shift)]
-            )
-            if shapely.dwithin(polys[ii], moved, self.gap).any():
-                return False
-        self.pos, self.verts, self.polys = pos, verts, polys
-        return True
+        shift = (self.pos[ii, 0] - self.pos[jj, 0]) - diff[ii, jj, 0]  # image offset of j
+        return ii, jj, shift
 
-    def _walls_only_clear(self, level: float) -> bool:
-        return all(
-            self.container.walls_clear(v, poly, level, self.gap) for v, poly in zip(self.verts, self.polys)
+    def _shifted(self, verts, polys, jj, shift):
+        return np.array(
+            [polys[j] if s == 0 else shapely.polygons(verts[j] + [s, 0.0]) for j, s in zip(jj, shift)],
+            dtype=object,
         )
 
-    # --- stages ---------------------------------------------------------------------------
-    def place_all(self, level: float, max_tries: int = 400) -> float:
-        """Random sequential addition, largest grains first; enlarges the container on failure."""
-        order = np.argsort(-self.size, kind="stable")
-        for i in order:
-            while True:
-                for _ in range(max_tries):
-                    margin = self.radius[i]
-                    p = self.container.random_position(self.rng, level, min(margin, 0.45 * self._extent(level)))
-                    if self._try(i, p, self.rng.uniform(0.0, 2.0 * math.pi), level):
-                        break
-                else:
-                    level = self._grow(level)
+    def _wrap(self) -> None:
+        if self.period is not None:
+            x0 = self.container.x0
+            self.pos[:, 0] = x0 + (self.pos[:, 0] - x0) % self.period
+
+    # ----------------------------------------------------------------------------------------
+    def place(self, scale: float, max_tries: int = 2000) -> None:
+        """Random sequential addition of the shrunk grains, largest first."""
+        polys = np.empty(self.n, dtype=object)
+        placed = []
+        walls = self.container.walls()
+        for i in np.argsort(-self.size, kind="stable"):
+            for _ in range(max_tries):
+                p = self.container.random_position(self.rng, scale * self.radius[i])
+                a = self.rng.uniform(0.0, 2.0 * math.pi)
+                v = _place(self.bodies[i], p, a, scale)
+                poly = shapely.polygons(v)
+                if shapely.dwithin(walls, poly, self.gap).any():
                     continue
-                break
-        return level
-
-    def _extent(self, level: float) -> float:
-        c = self.container
-        if isinstance(c, BoxContainer):
-            bx0, bx1, by0, by1 = c.bounds(level)
-            return by1 - by0
-        return level - c.y0
-
-    def _grow(self, level: float) -> float:
-        target = self.container.target_level()
-        if isinstance(self.container, BoxContainer):
-            return level * 1.1
-        return level + 0.1 * (level - self.container.y0 if level > target else target - self.container.y0)
-
-    def compress(self, level: float, max_sweeps: int, stall_sweeps: int) -> tuple[float, int, bool]:
-        target = self.container.target_level()
-        span = abs(level - target) if level != target else 1.0
-        step = 0.05 * span
-        min_step = 1e-6 * span
-        move = 0.1 * self.size.copy()
-        best, since_best = level, 0
-        sweeps = 0
-        while level > target and sweeps < max_sweeps:
-            sweeps += 1
-            new = max(target, level - step)
-            if self._all_clear(self.container.map_positions(self.pos, level, new), new):
-                level, step = new, min(step * 1.5, 0.2 * span)
-            elif self._walls_only_clear(new):
-                level, step = new, min(step * 1.2, 0.2 * span)
-            else:
-                step = max(step * 0.5, min_step)
-            self._sweep(level, move)
-            if level < best - 1e-4 * span:
-                best, since_best = level, 0
-            else:
-                since_best += 1
-                if since_best >= stall_sweeps:
+                ok = True
+                if placed:
+                    idx = np.array(placed)
+                    dx = self.pos[idx, 0] - p[0]
+                    off = np.zeros(len(idx)) if self.period is None else -self.period * np.round(dx / self.period)
+                    d = np.hypot(dx + off, self.pos[idx, 1] - p[1])
+                    near = d < scale * (self.radius[idx] + self.radius[i]) + self.gap
+                    for s in np.unique(off[near]):
+                        sel = idx[near & (off == s)]
+                        test = poly if s == 0 else shapely.polygons(v - [s, 0.0])
+                        if shapely.dwithin(test, polys[sel], self.gap).any():
+                            ok = False
+                            break
+                if ok:
+                    self.pos[i], self.ang[i], polys[i] = p, a, poly
+                    placed.append(i)
                     break
-        return level, sweeps, level <= target
-
-    def _sweep(self, level: float, move: np.ndarray) -> None:
-        for i in self.rng.permutation(self.n):
-            step = move[i]
-            dp = self.rng.uniform(-step, step, size=2)
-            da = self.rng.uniform(-1.0, 1.0) * step / self.radius[i]
-            u = self.rng.uniform()
-            if self.container.biased and dp[1] > 0 and u > math.exp(-dp[1] / self.bias_length):
-                continue
-            if self._try(i, self.pos[i] + dp, self.ang[i] + da, level):
-                move[i] = min(move[i] * 1.1, 0.3 * self.size[i])
             else:
-                move[i] = max(move[i] * 0.9, 1e-4 * self.size[i])
+                raise ValueError(
+                    "could not place the grains even at a low solid fraction: the container "
+                    "is too small for the largest grains"
+                )
+
+    def step(self, scale: float, inflate: float, relax: float = 0.8) -> float:
+        """One relaxation iteration; returns the largest overlap depth (m)."""
+        verts, polys = self._polys(scale, inflate)
+        disp = np.zeros((self.n, 2))
+        rot = np.zeros(self.n)
+        max_depth = 0.0
+        ii, jj, shift = self._pairs(scale, 4.0 * inflate)
+        if len(ii):
+            other = self._shifted(verts, polys, jj, shift)
+            touch = shapely.intersects(polys[ii], other)
+            ii, jj, shift, other = ii[touch], jj[touch], shift[touch], other[touch]
+        if len(ii):
+            inter = shapely.intersection(polys[ii], other)
+            parts, owner = shapely.get_parts(inter, return_index=True)
+            keep = shapely.get_type_id(parts) == 3
+            parts, owner = parts[keep], owner[keep]
+            if len(parts):
+                area, cen, nrm, depth = _moments(parts)
+                i, j = ii[owner], jj[owner]
+                cj = self.pos[j] + np.column_stack([shift[owner], np.zeros(len(owner))])
+                flip = ((self.pos[i] - cj) * nrm).sum(1) < 0
+                nrm[flip] *= -1.0
+                push = 0.5 * relax * (depth + self.gap)[:, None] * nrm
+                np.add.at(disp, i, push)
+                np.add.at(disp, j, -push)
+                np.add.at(rot, i, _cross(cen - self.pos[i], push) / (scale**2 * self.gyration2[i]))
+                np.add.at(rot, j, _cross(cen - cj, -push) / (scale**2 * self.gyration2[j]))
+                max_depth = float(depth.max())
+        walls = self.container.walls()
+        gi, wi = shapely.STRtree(walls).query(polys, predicate="intersects")
+        if len(gi):
+            inter = shapely.intersection(polys[gi], walls[wi])
+            parts, owner = shapely.get_parts(inter, return_index=True)
+            keep = shapely.get_type_id(parts) == 3
+            parts, owner = parts[keep], owner[keep]
+            if len(parts):
+                area, cen, nrm, depth = _moments(parts)
+                g = gi[owner]
+                flip = ((self.pos[g] - cen) * nrm).sum(1) < 0
+                nrm[flip] *= -1.0
+                push = relax * (depth + self.gap)[:, None] * nrm
+                np.add.at(disp, g, push)
+                np.add.at(rot, g, _cross(cen - self.pos[g], push) / (scale**2 * self.gyration2[g]))
+                max_depth = max(max_depth, float(depth.max()))
+        if scale == 1.0 and max_depth == 0.0:
+            max_depth = self._push_near(disp)
+        cap = 0.05 * scale * self.size
+        mag = np.hypot(disp[:, 0], disp[:, 1])
+        disp *= np.minimum(1.0, cap / np.maximum(mag, 1e-300))[:, None]
+        self.pos += disp
+        self.ang += np.clip(0.5 * rot, -0.05, 0.05)
+        self._wrap()
+        return max_depth
+
+    def _push_near(self, disp: np.ndarray) -> float:
+        """Separate full-size grains closer than gap (to each other or to a wall) along their
+        shortest connecting line; returns the largest shortfall (m)."""
+        verts, polys = self._polys(1.0, 0.0)
+        worst = 0.0
+        ii, jj, shift = self._pairs(1.0, self.gap)
+        if len(ii):
+            other = self._shifted(verts, polys, jj, shift)
+            near = shapely.dwithin(polys[ii], other, self.gap)
+            if near.any():
+                ii, jj, other = ii[near], jj[near], other[near]
+                line = shapely.get_coordinates(shapely.shortest_line(polys[ii], other)).reshape(-1, 2, 2)
+                d = line[:, 0] - line[:, 1]  # from j to i
+                dist = np.hypot(d[:, 0], d[:, 1])
+                u = d / np.maximum(dist, 1e-300)[:, None]
+                push = 0.5 * (self.gap - dist + 0.25 * self.gap)[:, None] * u
+                np.add.at(disp, ii, push)
+                np.add.at(disp, jj, -push)
+                worst = float((self.gap - dist).max())
+        walls = self.container.walls()
+        gi, wi = shapely.STRtree(walls).query(polys, predicate="dwithin", distance=self.gap)
+        if len(gi):
+            line = shapely.get_coordinates(shapely.shortest_line(polys[gi], walls[wi])).reshape(-1, 2, 2)
+            d = line[:, 0] - line[:, 1]  # from the wall to the grain
+            dist = np.hypot(d[:, 0], d[:, 1])
+            u = d / np.maximum(dist, 1e-300)[:, None]
+            np.add.at(disp, gi, (self.gap - dist + 0.25 * self.gap)[:, None] * u)
+            worst = max(worst, float((self.gap - dist).max()))
+        return worst
+
+    def clear(self, gap: float) -> bool:
+        """Exact check at full size: every pair and every wall at least gap apart."""
+        verts, polys = self._polys(1.0, 0.0)
+        if shapely.dwithin(self.container.walls()[:, None], polys[None, :], gap).any():
+            return False
+        ii, jj, shift = self._pairs(1.0, gap)
+        if not len(ii):
+            return True
+        return not shapely.dwithin(polys[ii], self._shifted(verts, polys, jj, shift), gap).any()
+
+
+def _cross(r: np.ndarray, f: np.ndarray) -> np.ndarray:
+    return r[:, 0] * f[:, 1] - r[:, 1] * f[:, 0]
 
 
 def pack_grains(
@@ -403,37 +444,65 @@ def pack_grains(
     *,
     gap: float,
     start_fraction: float = 0.3,
-    max_sweeps: int = 3000,
-    stall_sweeps: int = 300,
-    bias_length: float | None = None,
+    growth: float = 0.005,
+    grow_overlap: float = 0.01,
+    max_iterations: int = 6000,
+    jam_iterations: int = 300,
+    thicken: float = 0.01,
 ) -> Packing:
     """Pack grains (body-frame CCW outlines, centroid at the origin) into a container.
 
     gap: smallest clearance kept between grains and between grains and walls, m.
-    start_fraction: solid fraction of the loose random placement the compression starts from.
-    max_sweeps / stall_sweeps: stop after this many sweeps, or after this many sweeps without
-        progress of the container.
-    bias_length: length scale of the downward bias of the layer container (default 2 % of the
-        mean grain size).
+    start_fraction: solid fraction of the random start (grains shrunk to reach it).
+    growth: relative growth per iteration while the overlaps are small.
+    grow_overlap: largest overlap depth (fraction of the mean grain size) that still lets the
+        grains grow.
+    max_iterations: iteration budget (ValueError when exhausted).
+    jam_iterations: iterations without growth (or, at full size, without freeing every
+        overlap) before a layer is thickened by the fraction `thicken` (a box raises
+        ValueError instead).
     """
     if not bodies:
         raise ValueError("n_grains must be >= 1")
     grain_area = float(sum(polygon_area(b) for b in bodies))
-    mc = _HardPolygonMC(
-        bodies, container, rng, gap,
-        bias_length if bias_length is not None else 0.02 * float(np.mean([math.sqrt(4 * polygon_area(b) / math.pi) for b in bodies])),
-    )
-    target = container.target_level()
-    start = max(target, container.level_for_area(grain_area / start_fraction))
-    level = mc.place_all(start)
-    level, sweeps, reached = mc.compress(level, max_sweeps, stall_sweeps)
-    phi = grain_area / container.free_area(level)
+    requested_area = container.free_area
+    relaxer = _Relaxer(bodies, container, rng, gap)
+    scale = min(1.0, math.sqrt(start_fraction * requested_area / grain_area))
+    relaxer.place(scale)
+    mean_size = float(relaxer.size.mean())
+    inflate = gap  # relax polygons pushed out by `gap` (each), so real ones keep >= gap
+    small = grow_overlap * mean_size
+    it, stalled, n_thicken = 0, 0, 0
+    while True:
+        it += 1
+        if it > max_iterations:
+            raise ValueError(
+                f"packing did not converge in {max_iterations} iterations (solid fraction "
+                f"{grain_area / container.free_area:.3f}); lower n_grains or the grain size"
+            )
+        depth = relaxer.step(scale, inflate)
+        if scale < 1.0 and depth < small:
+            scale, stalled = min(1.0, scale * (1.0 + growth)), 0
+        elif scale == 1.0 and depth == 0.0 and relaxer.clear(gap):
+            break
+        else:
+            stalled += 1
+        if stalled >= jam_iterations:
+            if not container.raise_top(thicken):
+                raise ValueError(
+                    f"cannot pack the grains into the box: solid fraction "
+                    f"{grain_area / container.free_area:.3f} is above what the packing reaches; "
+                    "lower n_grains or the grain size, or enlarge the box"
+                )
+            n_thicken, stalled = n_thicken + 1, 0
+    phi = grain_area / container.free_area
     info = {
-        "method": "hard-polygon Monte-Carlo compression",
-        "start_level": float(start),
-        "sweeps": int(sweeps),
+        "method": "inflate-and-relax (exact polygon overlaps, shapely)",
+        "iterations": it,
         "gap": float(gap),
         "grain_area": grain_area,
-        "free_area": float(container.free_area(level)),
+        "free_area": float(container.free_area),
+        "requested_free_area": float(requested_area),
+        "thickenings": n_thicken,
     }
-    return Packing(mc.pos.copy(), mc.ang.copy(), float(level), float(phi), bool(reached), info)
+    return Packing(relaxer.pos.copy(), relaxer.ang.copy(), float(phi), n_thicken == 0, info)

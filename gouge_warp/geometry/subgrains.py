@@ -120,6 +120,9 @@ def _voronoi_pieces(outline: np.ndarray, seeds: np.ndarray) -> tuple[list[np.nda
     )
     clipped = shapely.intersection(cells, grain)
     parts, owner = shapely.get_parts(clipped, return_index=True)
+    while np.isin(shapely.get_type_id(parts), (4, 5, 6, 7)).any():  # nested collections
+        parts, sub = shapely.get_parts(parts, return_index=True)
+        owner = owner[sub]
     keep = (shapely.get_type_id(parts) == 3) & (shapely.area(parts) > 0)
     parts, owner = parts[keep], owner[keep]
     if (shapely.get_num_interior_rings(parts) > 0).any():
@@ -406,6 +409,14 @@ def split_grain(
     """
     outline = np.asarray(outline, dtype=np.float64)
     tol = max(vertex_merge_fraction * subgrain_size, gap_ini)
+    edges = np.hypot(*(np.concatenate([outline[1:], outline[:1]]) - outline).T)
+    if edges.min() <= tol:
+        raise ValueError(
+            f"the grain outline has two consecutive vertices {edges.min():.3g} m apart, not more than the "
+            f"vertex merge tolerance {tol:.3g} m: resample it (outline_spacing) or lower vertex_merge_fraction"
+        )
+    if _signed_area(outline) <= 0 or not shapely.Polygon(outline).is_valid:
+        raise ValueError("the grain outline must be a valid counter-clockwise simple polygon")
     seeds = hex_lattice_seeds(outline, subgrain_size, lattice_noise, rng)
     pieces, n_multi = _voronoi_pieces(outline, seeds)
     verts, raw_rings, n_snapped = _snap(outline, pieces, tol, _ON_OUTLINE * subgrain_size)

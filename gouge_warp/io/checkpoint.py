@@ -1,0 +1,349 @@
+"""Checkpoints: everything a step reads, in one HDF5 file per checkpoint, written atomically.
+
+A checkpoint ``<run_dir>/checkpoints/ckpt_<step:09d>.h5`` holds:
+- ``/state/<field>``: every State history field (State.arrays(): poses, velocities, forces,
+  contact slots and bond flags, breakage log, broadphase grid, step counter and clock);
+- ``/control/<field>``: the wall drives (wall_velocity, wall_mode, wall_force, wall_mass,
+  wall_damping, as Control's ``*_np`` arrays);
+- ``/packing/<table>``: the model's static tables (contours, bodies, bonds), for reference;
+- attributes: ``dt`` (s), ``step``, ``time`` (s), ``extra_json`` (the scene's own state: phase,
+  servo integrator, random generator, ... as JSON), ``fingerprint_json`` (counts and hashes of
+  the model), ``code_version``, ``device``, ``created``, ``sha256`` (a checksum over every
+  dataset and the attributes above) and, written last, ``complete`` = 1.
+Only numeric datasets and JSON strings are read back, never pickles, so a checkpoint from an
+untrusted source cannot execute code. A file that is truncated, incomplete or fails its
+checksum is refused; :func:`latest_checkpoint` skips it with a warning and falls back to the
+previous one. Restoring into a model whose fingerprint differs raises CheckpointMismatchError.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import json
+import logging
+import math
+import re
+import time as _time
+import warnings
+from collections.abc import Mapping
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from .. import __version__
+from ..state import HISTORY_FIELDS
+from .atomic import atomic_path
+
+FORMAT = "gouge-warp-checkpoint"
+FORMAT_VERSION = 1
+CHECKPOINT_DIR = "checkpoints"
+CONTROL_FIELDS = ("wall_velocity", "wall_mode", "wall_force", "wall_mass", "wall_damping")
+_NAME = re.compile(r"^ckpt_(\d+)\.h5$")
+_BIT_GENERATORS = ("PCG64", "PCG64DXSM", "Philox", "SFC64", "MT19937")
+_log = logging.getLogger("gouge_warp.io.checkpoint")
+
+
+class CheckpointError(ValueError):
+    """A checkpoint file is unreadable, incomplete, corrupt or not a gouge-warp checkpoint."""
+
+
+class CheckpointMismatchError(CheckpointError):
+    """A checkpoint was written for a different model than the one it is restored into."""
+
+
+# -- fingerprint --------------------------------------------------------------------------------
+def _digest(*arrays) -> str:
+    """SHA-256 of arrays in a canonical form (float64 / int64, C order, with their shapes)."""
+    h = hashlib.sha256()
+    for a in arrays:
+        a = np.asarray(a)
+        a = np.ascontiguousarray(a, dtype=np.float64 if a.dtype.kind == "f" else np.int64)
+        h.update(repr(a.shape).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def model_fingerprint(model) -> dict:
+    """Counts and hashes that identify a model: a checkpoint only fits the model it came from."""
+    return dict(
+        n_bodies=int(model.n_bodies), n_dynamic=int(model.n_dynamic), n_nodes=int(model.n_nodes),
+        n_bonds=int(model.n_bonds), slots=int(model.slots), n_cells=int(model.n_cells),
+        cell_capacity=int(model.cell_capacity), precision=str(model.precision), periodic=bool(model.periodic),
+        period=float(model.period) if model.periodic else 0.0,
+        geometry_sha256=_digest(model.node_local_np, model.body_node_start_np, model.node_body_np,
+                                model.body_kinematic_np, model.body_grain_np, model.q0_np, model.body_mass_np,
+                                model.body_inertia_np),
+        bonds_sha256=_digest(model.bond_node_np, model.bond_partner_np, model.bond_gap0_np),
+        law_sha256=hashlib.sha256(json.dumps(model.law.kernel_constants(), sort_keys=True).encode()).hexdigest(),
+    )
+
+
+def check_fingerprint(model, ckpt: Mapping, source: str = "the checkpoint") -> None:
+    """Raise CheckpointMismatchError naming every count or table that differs."""
+    mine, theirs = model_fingerprint(model), ckpt["fingerprint"]
+    diff = [k for k in sorted(set(mine) | set(theirs)) if mine.get(k) != theirs.get(k)]
+    if diff:
+        parts = [f"{k}: {theirs.get(k)!r} in the checkpoint, {mine.get(k)!r} in this model" for k in diff]
+        raise CheckpointMismatchError(
+            f"{source} was written for a different model ({'; '.join(parts)}). Resume with the same scene "
+            f"configuration (seed, geometry, contact law, options) that produced it.")
+
+
+# -- JSON state of the scene ----------------------------------------------------------------------
+def _json_numpy(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"checkpoint extra: {type(o).__name__} is not JSON-serialisable; store plain numbers, "
+                    f"strings, lists and dicts")
+
+
+def to_json(value) -> str:
+    """JSON text of the scene's extra state (numpy scalars and arrays become numbers and lists)."""
+    return json.dumps(value, default=_json_numpy, sort_keys=True)
+
+
+def generator_state(rng: np.random.Generator) -> dict:
+    """JSON-able state of a numpy random Generator (for a checkpoint's extra)."""
+    return json.loads(to_json(rng.bit_generator.state))
+
+
+def generator_from_state(state: Mapping) -> np.random.Generator:
+    """A Generator continuing exactly where the one that gave ``generator_state`` stopped."""
+    name = state.get("bit_generator")
+    if name not in _BIT_GENERATORS:
+        raise CheckpointError(f"unknown bit generator {name!r} (expected one of {_BIT_GENERATORS})")
+    bitgen = getattr(np.random, name)()
+    st = dict(state)
+    if name == "MT19937":
+        st["state"] = dict(st["state"], key=np.asarray(st["state"]["key"], dtype=np.uint32))
+    bitgen.state = st
+    return np.random.Generator(bitgen)
+
+
+# -- writing ---------------------------------------------------------------------------------------
+def _packing(model) -> dict[str, np.ndarray]:
+    return dict(
+        node_local=model.node_local_np, body_node_start=model.body_node_start_np,
+        body_kinematic=model.body_kinematic_np, body_grain=model.body_grain_np, q0=model.q0_np,
+        qd0=model.qd0_np, body_mass=model.body_mass_np, body_inertia=model.body_inertia_np,
+        bond_node=model.bond_node_np, bond_partner=model.bond_partner_np, bond_gap0=model.bond_gap0_np,
+    )
+
+
+_HASHED_ATTRS = ("format", "format_version", "step", "time", "dt", "extra_json", "fingerprint_json")
+
+
+def _checksum(datasets: Mapping[str, np.ndarray], attrs: Mapping) -> str:
+    h = hashlib.sha256()
+    for name in sorted(datasets):
+        a = np.ascontiguousarray(datasets[name])
+        h.update(name.encode())
+        h.update(a.dtype.str.encode())
+        h.update(repr(a.shape).encode())
+        h.update(a.tobytes())
+    for key in _HASHED_ATTRS:
+        h.update(f"{key}={attrs[key]!r};".encode())
+    return h.hexdigest()
+
+
+def save_checkpoint(path: str | Path, model, state, control, extra: Mapping | None = None, *, dt: float) -> Path:
+    """Write a checkpoint of ``state`` and ``control`` to ``path`` atomically; return the path.
+
+    dt: the simulator's time step, s. extra: the scene's own state as JSON-able values
+    (phase, servo integrator, generator_state(rng), counters, ...).
+    """
+    if not (isinstance(dt, (int, float, np.floating)) and math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be a positive time step in s, got {dt!r}")
+    arrays = state.arrays()
+    datasets = {f"state/{k}": v for k, v in arrays.items()}
+    datasets |= {f"control/{k}": np.array(getattr(control, k + "_np")) for k in CONTROL_FIELDS}
+    datasets |= {f"packing/{k}": np.asarray(v) for k, v in _packing(model).items()}
+    attrs = dict(format=FORMAT, format_version=FORMAT_VERSION, step=int(arrays["step_index"][0]),
+                 time=float(arrays["sim_time"][0]), dt=float(dt), extra_json=to_json(extra or {}),
+                 fingerprint_json=json.dumps(model_fingerprint(model), sort_keys=True))
+    checksum = _checksum(datasets, attrs)
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        with h5py.File(tmp, "w") as f:
+            for name, data in datasets.items():
+                big = data.nbytes > 65536
+                f.create_dataset(name, data=data, **(dict(compression="gzip", compression_opts=1, shuffle=True)
+                                                    if big else {}))
+            for key, value in attrs.items():
+                f.attrs[key] = value
+            f.attrs["code_version"] = __version__
+            f.attrs["device"] = str(model.device)
+            f.attrs["created"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+            f.attrs["body_names_json"] = json.dumps(list(model.body_names))
+            f.attrs["sha256"] = checksum
+            f.attrs["complete"] = 1  # last: a file without it was not finished
+    return path
+
+
+# -- reading ---------------------------------------------------------------------------------------
+def _read_datasets(f: h5py.File) -> dict[str, np.ndarray]:
+    out: dict[str, np.ndarray] = {}
+
+    def visit(name, obj):
+        if isinstance(obj, h5py.Dataset):
+            if obj.dtype.kind not in "biuf":
+                raise CheckpointError(f"dataset {name!r} has non-numeric type {obj.dtype}; refusing to read it")
+            out[name] = obj[()]
+
+    f.visititems(visit)
+    return out
+
+
+def _attr_str(f: h5py.File, key: str) -> str:
+    v = f.attrs[key]
+    return v.decode() if isinstance(v, bytes) else str(v)
+
+
+def load_checkpoint(path: str | Path) -> dict:
+    """Read and validate a checkpoint. Raises CheckpointError if it is unusable.
+
+    Returns {state, control, packing (dicts of arrays), dt, step, time, extra, fingerprint,
+    body_names, code_version, device, created, path}.
+    """
+    path = Path(path)
+    try:
+        with h5py.File(path, "r") as f:
+            if "format" not in f.attrs or _attr_str(f, "format") != FORMAT:
+                raise CheckpointError(f"{path} is not a gouge-warp checkpoint")
+            if int(f.attrs.get("complete", 0)) != 1:
+                raise CheckpointError(f"{path} is incomplete (its writer was interrupted)")
+            version = int(f.attrs["format_version"])
+            if version != FORMAT_VERSION:
+                raise CheckpointError(f"{path} has checkpoint format {version}; this code reads {FORMAT_VERSION}")
+            datasets = _read_datasets(f)
+            attrs = dict(format=_attr_str(f, "format"), format_version=version, step=int(f.attrs["step"]),
+                         time=float(f.attrs["time"]), dt=float(f.attrs["dt"]),
+                         extra_json=_attr_str(f, "extra_json"), fingerprint_json=_attr_str(f, "fingerprint_json"))
+            stored = _attr_str(f, "sha256")
+            info = {k: _attr_str(f, k) for k in ("code_version", "device", "created", "body_names_json")}
+    except CheckpointError:
+        raise
+    except (OSError, KeyError, ValueError, TypeError) as e:
+        raise CheckpointError(f"{path} cannot be read as a checkpoint ({type(e).__name__}: {e})") from None
+    if _checksum(datasets, attrs) != stored:
+        raise CheckpointError(f"{path} fails its checksum (the file is corrupt)")
+    def group(prefix):
+        return {k.split("/", 1)[1]: v for k, v in datasets.items() if k.startswith(prefix + "/")}
+
+    return dict(
+        state=group("state"), control=group("control"), packing=group("packing"),
+        dt=attrs["dt"], step=attrs["step"], time=attrs["time"], extra=json.loads(attrs["extra_json"]),
+        fingerprint=json.loads(attrs["fingerprint_json"]), body_names=json.loads(info["body_names_json"]),
+        code_version=info["code_version"], device=info["device"], created=info["created"], path=path,
+    )
+
+
+def restore(model, state, control, ckpt: Mapping) -> dict:
+    """Put a loaded checkpoint back into ``state`` and ``control`` (in place); return its extra.
+
+    The arrays are overwritten in place, so a Simulator that already stepped this state keeps
+    working. Raises CheckpointMismatchError if the checkpoint belongs to another model.
+    """
+    check_fingerprint(model, ckpt, source=str(ckpt.get("path", "the checkpoint")))
+    missing = [k for k in HISTORY_FIELDS if k not in ckpt["state"]]
+    if missing:
+        raise CheckpointError(f"checkpoint lacks state fields {missing}")
+    state.load_arrays(ckpt["state"])
+    for name in CONTROL_FIELDS:
+        dst = getattr(control, name + "_np")
+        src = np.asarray(ckpt["control"][name])
+        if src.shape != dst.shape:
+            raise CheckpointMismatchError(f"checkpoint control field {name!r} has shape {src.shape}, "
+                                          f"the model needs {dst.shape}")
+        dst[...] = src
+    control._push()
+    return dict(ckpt["extra"])
+
+
+# -- the run folder's checkpoints -------------------------------------------------------------------
+def checkpoint_dir(run_dir: str | Path) -> Path:
+    return Path(run_dir) / CHECKPOINT_DIR
+
+
+def checkpoint_path(run_dir: str | Path, step: int) -> Path:
+    """``<run_dir>/checkpoints/ckpt_<step:09d>.h5``."""
+    return checkpoint_dir(run_dir) / f"ckpt_{int(step):09d}.h5"
+
+
+def list_checkpoints(run_dir: str | Path) -> list[Path]:
+    """Checkpoint files of a run, oldest first (by step; temporary files are ignored)."""
+    folder = checkpoint_dir(run_dir)
+    if not folder.is_dir():
+        return []
+    found = [(int(m.group(1)), p) for p in folder.iterdir() if (m := _NAME.match(p.name))]
+    return [p for _, p in sorted(found)]
+
+
+def latest_checkpoint(run_dir: str | Path) -> Path | None:
+    """The newest checkpoint of a run that validates, or None; broken ones are skipped with a warning."""
+    for p in reversed(list_checkpoints(run_dir)):
+        try:
+            load_checkpoint(p)
+            return p
+        except CheckpointError as e:
+            msg = f"skipping checkpoint {p.name}: {e}"
+            _log.warning(msg)
+            warnings.warn(msg, stacklevel=2)
+    return None
+
+
+def prune_checkpoints(run_dir: str | Path, keep: int = 2) -> list[Path]:
+    """Delete all but the ``keep`` newest checkpoints; return the deleted paths."""
+    old = list_checkpoints(run_dir)[:-keep] if keep > 0 else list_checkpoints(run_dir)
+    for p in old:
+        p.unlink(missing_ok=True)
+    return old
+
+
+class CheckpointManager:
+    """Saves a run's checkpoints at a set interval and keeps the newest ``keep``.
+
+    every_steps: steps between checkpoints (None: no step criterion).
+    every_seconds: wall-clock seconds between checkpoints (None: no time criterion).
+    A checkpoint is due when either interval has passed since the last one (or the start).
+    """
+
+    def __init__(self, run_dir: str | Path, every_steps: int | None = None, every_seconds: float | None = None,
+                 keep: int = 2):
+        if every_steps is not None and not (isinstance(every_steps, (int, np.integer)) and every_steps >= 1):
+            raise ValueError(f"every_steps must be an integer >= 1 or None, got {every_steps!r}")
+        if every_seconds is not None and not (math.isfinite(every_seconds) and every_seconds > 0):
+            raise ValueError(f"every_seconds must be a positive wall time in s or None, got {every_seconds!r}")
+        if not (isinstance(keep, (int, np.integer)) and keep >= 1):
+            raise ValueError(f"keep must be an integer >= 1, got {keep!r}")
+        self.run_dir = Path(run_dir)
+        self.every_steps, self.every_seconds, self.keep = every_steps, every_seconds, int(keep)
+        self._last_step: int | None = None
+        self._last_wall = _time.monotonic()
+
+    def due(self, step: int) -> bool:
+        """Whether a checkpoint should be written at ``step``."""
+        if self.every_steps is not None:
+            ref = self._last_step if self._last_step is not None else 0
+            if step - ref >= self.every_steps:
+                return True
+        return self.every_seconds is not None and _time.monotonic() - self._last_wall >= self.every_seconds
+
+    def save(self, model, state, control, extra: Mapping | None = None, *, dt: float) -> Path:
+        """Write a checkpoint at the state's step, prune older ones and restart the intervals."""
+        step = int(np.array(state.step_index.numpy())[0])
+        path = save_checkpoint(checkpoint_path(self.run_dir, step), model, state, control, extra, dt=dt)
+        prune_checkpoints(self.run_dir, self.keep)
+        self._last_step, self._last_wall = step, _time.monotonic()
+        return path
+
+    def mark(self, step: int) -> None:
+        """Restart the intervals at ``step`` (after resuming from a checkpoint at that step)."""
+        self._last_step, self._last_wall = int(step), _time.monotonic()
+
+    def latest(self) -> Path | None:
+        return latest_checkpoint(self.run_dir)
