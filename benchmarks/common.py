@@ -56,7 +56,8 @@ def hexagon_packing(builder_cls, n: int, r: float, seed: int = 0, periodic: bool
     pitch = 1.9 * r
     cols = max(2, int(round(np.sqrt(2.0 * n))))  # about twice as wide as high
     rows = int(np.ceil(n / cols))
-    width = cols * pitch
+    # odd rows are shifted by half a pitch: a walled box needs that half pitch more
+    width = cols * pitch if periodic else (cols + 0.5) * pitch
     height = rows * pitch * np.sqrt(3) / 2 + pitch
     b = builder_cls(periodic_x=(0.0, width) if periodic else None)
     k = 0
@@ -66,8 +67,6 @@ def hexagon_packing(builder_cls, n: int, r: float, seed: int = 0, periodic: bool
                 break
             cx = (i + 0.5 + 0.5 * (j % 2)) * pitch
             cy = (j + 0.5) * pitch * np.sqrt(3) / 2 + 0.5 * pitch
-            if not periodic:
-                cx = min(cx, width - 0.55 * pitch)
             a = np.pi / 6 + rng.uniform(-1, 1) * np.radians(2) + np.pi / 3 * np.arange(6)
             v = np.stack([cx + r * np.cos(a), cy + r * np.sin(a)], 1)
             b.add_body(v, density=density, velocity=tuple(rng.normal(0, 2.0, 2)))

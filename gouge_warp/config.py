@@ -106,6 +106,8 @@ def common_params() -> list[Param]:
               low_open=False),
         Param("check_interval", 200, "steps", 1, None, "steps between status checks", kind=int, low_open=False),
         Param("checkpoint_every_s", 600.0, "s", 0, None, "wall time between checkpoints"),
+        Param("snapshot_every", 100, "records", 0, None, "records between VTK/HDF5 snapshots (0: none)",
+              kind=int, low_open=False),
     ]
 
 

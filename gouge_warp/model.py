@@ -118,6 +118,8 @@ class ContactOptions:
         subgrain segment length); bonded models add the largest bond opening.
     slots_per_node: contact slots per node (partner bodies a node can touch at once).
     cell_capacity: segments per grid cell (None: twice the initial maximum, at least 32).
+    overlap_fraction: an overlap deeper than this fraction of the median subgrain size stops the
+        run (tunnelling guard); candidates 1.5 times deeper are not contacts at all.
     """
 
     node_spacing: float | None = None
@@ -126,8 +128,11 @@ class ContactOptions:
     contact_margin: float | None = None
     slots_per_node: int = 4
     cell_capacity: int | None = None
+    overlap_fraction: float = 0.2
 
     def __post_init__(self):
+        if not (isinstance(self.overlap_fraction, (int, float)) and 0 < self.overlap_fraction <= 0.5):
+            raise ValueError(f"overlap_fraction must be in (0, 0.5], got {self.overlap_fraction!r}")
         for name in ("node_spacing", "wall_node_spacing", "skin", "contact_margin"):
             v = getattr(self, name)
             if v is not None and not (np.isfinite(v) and v > 0):
@@ -341,20 +346,24 @@ class Model:
         # "lost" when its node leaves the detection range.
         opening = min(1.05 * (law.gap_ini + law.bond_opening), 0.25 * m.median_segment) if law.bonded else 0.0
         m.detection = m.contact_margin + opening
-        # Real overlaps stay near 1 % of a subgrain, a few % under concentrated loads (a platen on
-        # a disc's first subgrain). An overlap beyond overlap_limit stops the run (the next steps
+        # Overlaps stay near 1 % of a subgrain in a packing, but reach 10-15 % under point loads
+        # (a platen on the pole vertex of a disc at sigma_eq ~ 170 MPa). An overlap beyond overlap_limit stops the run (the next steps
         # could tunnel); candidates deeper than penetration_limit are not contacts at all (a
         # far-side segment must never be taken for the near one). The grid covers overlap_limit.
-        m.overlap_limit = 0.1 * m.median_size
-        m.penetration_limit = 0.2 * m.median_size
+        m.overlap_limit = opt.overlap_fraction * m.median_size
+        m.penetration_limit = 1.5 * m.overlap_limit
+        # a contact that did not exist last step must start shallower than this
+        m.new_contact_limit = max(m.detection, 0.05 * m.median_size)
         m.inflate = max(m.detection, m.overlap_limit) + m.skin
         m.runaway_step = 0.1 * m.median_size
         m.slots = int(opt.slots_per_node)
 
         # grid layout
-        # a node reads only its own cell, so any cell size is correct; about one segment length
-        # plus the inflation keeps both the candidates per node and the cells per segment small
-        h = m.median_segment + 2.0 * m.inflate
+        # A node reads only its own cell, so any cell size is correct. The candidates of a node
+        # are the segments whose inflated boxes cover its cell: ~ (segment + 2 inflate + h)^2 of
+        # segment density; small cells keep that near its floor, at the price of more cells per
+        # segment at (rare) rebuilds.
+        h = max(0.5 * m.median_segment, m.inflate)
         if b.domain is not None:
             x0, y0, x1, y1 = b.domain
         else:

@@ -57,16 +57,20 @@ def _grid_launches(model, state):
     ]
 
 
-def _narrow_launch(model, state):
+def _narrow_launch(model, state, first_contact: bool = False):
+    """first_contact: accept new contacts as deep as known ones (the initial detection, which
+    must see initial overlaps to report them)."""
     T = model.types
     s = T.scalar
     kern = narrowphase.build(model.precision, model.periodic)
+    new_limit = model.penetration_limit if first_contact else model.new_contact_limit
     return (kern, model.n_nodes, [
         model.node_body, model.node_next, model.body_kinematic, T.vec2(*model.grid_origin), s(1.0 / model.cell_size),
         model.nx, model.ny, model.cell_capacity, model.slots, s(model.detection), s(model.penetration_limit),
+        s(new_limit),
         s(TIE_EPS), s(model.period),
         state.body_q, state.node_offset, state.node_normal, state.cell_count, state.cell_items,
-        state.slot_partner, state.slot_tangential, state.slot_bond, state.step_index,
+        state.slot_partner, state.slot_tangential, state.slot_bond, state.slot_gap, state.step_index,
         state.c_partner, state.c_segment, state.c_gap, state.c_normal, state.c_arm_b, state.c_tangential,
         state.c_bond, state.c_score, state.bond_intact, state.event_count, state.event_bond, state.event_step,
         state.event_mode, state.rebuild_flag, state.status,
@@ -84,7 +88,7 @@ def detect_contacts(model) -> dict[str, np.ndarray]:
         model.cell_capacity = model.options.cell_capacity or 256
     while True:
         state = State(model)
-        for kern, dim, inputs in _grid_launches(model, state) + [_narrow_launch(model, state)]:
+        for kern, dim, inputs in _grid_launches(model, state) + [_narrow_launch(model, state, first_contact=True)]:
             wp.launch(kern, dim=dim, inputs=inputs, device=model.device)
         status = state.status.numpy()
         if status[0] & STATUS_CELL_OVERFLOW and model.options.cell_capacity is None:
@@ -149,7 +153,7 @@ class Simulator:
             state.body_qd, state.node_offset, state.c_partner, state.c_gap, state.c_normal, state.c_arm_b,
             state.c_tangential, state.c_bond, state.step_index,
             state.slot_partner, state.slot_tangential, state.slot_bond, state.slot_fn, state.slot_ft, state.slot_lc,
-            state.body_f, state.bond_intact, state.event_count, state.event_bond, state.event_step, state.event_mode,
+            state.slot_gap, state.body_f, state.bond_intact, state.event_count, state.event_bond, state.event_step, state.event_mode,
             state.status, state.min_gap,
         ]))
         launches.append((integ, m.n_bodies, [
@@ -234,7 +238,7 @@ class Simulator:
             b = int(st[STATUS_BAD_BODY])
             raise InstabilityError(
                 f"{m.body_names[b]} (body {b}): a contact overlap exceeded the limit "
-                f"({m.overlap_limit:.3g} m, 10 % of the median subgrain size) at step {int(st[STATUS_BAD_STEP])}: "
+                f"({m.overlap_limit:.3g} m, ContactOptions.overlap_fraction = {m.options.overlap_fraction:g} of the median subgrain size) at step {int(st[STATUS_BAD_STEP])}: "
                 f"the next steps could tunnel through. "
                 f"Likely causes: a loading velocity too fast for the contact stiffness, dt = {self.dt:.3e} s too "
                 f"large, or an initial overlap")

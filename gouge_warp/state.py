@@ -26,7 +26,7 @@ from .kernels.types import STATUS_SIZE
 # State arrays a checkpoint must hold to continue a run identically (everything a step reads).
 HISTORY_FIELDS = (
     "body_q", "body_qd", "body_f", "body_f_last", "build_q", "cell_count", "cell_items", "rebuild_flag",
-    "slot_partner", "slot_tangential", "slot_bond", "slot_fn", "slot_ft", "slot_lc",
+    "slot_partner", "slot_tangential", "slot_bond", "slot_fn", "slot_ft", "slot_lc", "slot_gap",
     "bond_intact", "event_count", "event_bond", "event_step", "event_mode",
     "step_index", "sim_time", "status", "min_gap", "node_offset", "node_normal",
 )
@@ -64,6 +64,7 @@ class State:
         self.slot_fn = wp.zeros(ns, dtype=s, device=d)
         self.slot_ft = wp.zeros(ns, dtype=s, device=d)
         self.slot_lc = wp.zeros(ns, dtype=s, device=d)
+        self.slot_gap = wp.zeros(ns, dtype=s, device=d)  # last step's gap (m): deep jumps are far sides
         # this step's contact candidates (written by the narrowphase, read by the law)
         self.c_partner = wp.full(ns, -1, dtype=wp.int32, device=d)
         self.c_segment = wp.zeros(ns, dtype=wp.int32, device=d)

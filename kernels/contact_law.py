@@ -101,6 +101,7 @@ def build(precision: str, bonded: bool):
         slot_fn: wp.array(dtype=scalar),
         slot_ft: wp.array(dtype=scalar),
         slot_lc: wp.array(dtype=scalar),
+        slot_gap: wp.array(dtype=scalar),
         body_f: wp.array(dtype=vec3),
         bond_intact: wp.array(dtype=wp.int32),
         event_count: wp.array(dtype=wp.int32),
@@ -130,6 +131,7 @@ def build(precision: str, bonded: bool):
                 slot_fn[sl] = zero
                 slot_ft[sl] = zero
                 slot_lc[sl] = zero
+                slot_gap[sl] = zero
                 continue
             # contact length from the segments that face this partner
             f_prev = touches(c_partner, ip, slots, b)
@@ -210,6 +212,7 @@ def build(precision: str, bonded: bool):
             slot_fn[sl] = fn
             slot_ft[sl] = ft
             slot_lc[sl] = lc
+            slot_gap[sl] = gap
             if active != 0:
                 force = fn * n - ft * tang
                 wp.atomic_add(body_f, a, vec3(force[0], force[1], arm_a[0] * force[1] - arm_a[1] * force[0]))

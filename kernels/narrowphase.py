@@ -54,6 +54,7 @@ def build(precision: str, periodic: bool):
         slots: int,
         detection: scalar,
         penetration_limit: scalar,
+        new_contact_limit: scalar,
         tie_eps: scalar,
         period: scalar,
         # State in:
@@ -65,6 +66,7 @@ def build(precision: str, periodic: bool):
         slot_partner: wp.array(dtype=wp.int32),
         slot_tangential: wp.array(dtype=scalar),
         slot_bond: wp.array(dtype=wp.int32),
+        slot_gap: wp.array(dtype=scalar),
         step_index: wp.array(dtype=wp.int32),
         # State out (per-step contact candidates, bond flags, log, status):
         c_partner: wp.array(dtype=wp.int32),
@@ -127,8 +129,10 @@ def build(precision: str, periodic: bool):
             # end of B's edge: the first tangential micro-slip would take it off the edge and
             # break the bond for nothing, so bonded partners are projected on the edge's line.
             tol = scalar(PROJECTION_TOLERANCE)
+            floor = -new_contact_limit
             for m in range(slots):
                 if slot_partner[base + m] == b:
+                    floor = wp.max(-penetration_limit, wp.min(slot_gap[base + m], scalar(0.0)) - new_contact_limit)
                     pb = slot_bond[base + m]
                     if pb >= 0:
                         if bond_intact[pb] != 0:
@@ -146,8 +150,11 @@ def build(precision: str, periodic: bool):
             facing = wp.dot(nrm, nv)
             if facing >= scalar(0.0):
                 continue
-            if gap < -penetration_limit:
-                continue  # too deep to trust (it may be B's far side, seen through A)
+            # Overlaps change by a tiny amount per step: a contact may deepen slowly, but a new
+            # contact, or a known partner's gap jumping deeper, is B's far side seen through A (or
+            # through a concave corner, or after P slid off the near segment), never a contact.
+            if gap < floor:
+                continue
             score = wp.abs(gap) + tie_eps * seg_len * (scalar(1.0) + facing)
             # find this partner's slot, or open one
             slot = int(-1)

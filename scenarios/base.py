@@ -49,13 +49,22 @@ def write_json(path: Path, data: dict) -> None:
 class SeriesWriter:
     """series.csv, appended one row per record and flushed (a crash keeps what was written)."""
 
-    def __init__(self, path: Path, columns: list[str]):
+    def __init__(self, path: Path, columns: list[str], keep_rows: int | None = None):
+        """keep_rows: reopen an existing file keeping its first keep_rows rows (a resumed run)."""
         self.path, self.columns = path, columns
+        self.rows: list[list[float]] = []
+        if keep_rows is not None:
+            with open(path, newline="") as f:
+                old = list(csv.reader(f))
+            if old[0] != columns:
+                raise ValueError(f"{path}: columns {old[0]} do not match the scene's {columns}")
+            self.rows = [[float(v) for v in r] for r in old[1: keep_rows + 1]]
         self._f = open(path, "w", newline="")
         self._w = csv.writer(self._f)
         self._w.writerow(columns)
+        for r in self.rows:
+            self._w.writerow([f"{v:.10g}" for v in r])
         self._f.flush()
-        self.rows: list[list[float]] = []
 
     def append(self, row: dict) -> None:
         values = [row.get(c, float("nan")) for c in self.columns]
@@ -148,55 +157,182 @@ class Scene:
             units={p.name: p.unit for p in self.params()},
         )
 
+    # -- persistence of the scene's host-side state (checkpoints) ---------------------------
+    persist: tuple[str, ...] = ()  # attribute names saved in checkpoints (JSON-able or arrays)
+
+    def checkpoint_extra(self) -> dict:
+        out = {}
+        for name in self.persist + ("steps",):
+            v = getattr(self, name)
+            if isinstance(v, tuple):
+                v = [np.asarray(x).tolist() if isinstance(x, np.ndarray) else x for x in v]
+            elif isinstance(v, np.ndarray):
+                v = v.tolist()
+            out[name] = v
+        return out
+
+    def restore_extra(self, extra: dict) -> None:
+        for name in self.persist + ("steps",):
+            if name in extra:
+                setattr(self, name, extra[name])
+
+    def apply_controls(self) -> None:
+        """Re-apply host-side controls after a restore (default: the checkpointed Control holds them)."""
+
+    # -- the run loop ---------------------------------------------------------------------------
     def run(self, out: str | Path, progress: bool | None = None) -> dict:
         """Build, run to the end and write every product into the run folder ``out``."""
         out = Path(out)
-        t_start = time.perf_counter()
+        self._t_start = time.perf_counter()
         self.build()  # any failure here leaves no folder behind
         created = not out.exists()
         out.mkdir(parents=True, exist_ok=True)
-        handler = logging.FileHandler(out / "run.log")
-        handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
-        root = logging.getLogger("gouge_warp")
-        root.addHandler(handler)
-        root.setLevel(logging.INFO)
-        series = None
+        self.steps = 0
         try:
+            self._open_products(out, resume=None)
+        except BaseException:
+            if created:
+                shutil.rmtree(out, ignore_errors=True)
+            raise
+        return self._loop(out, progress, created)
+
+    def resume(self, out: Path, ckpt_path: Path, progress: bool | None = None) -> dict:
+        from gouge_warp.io.checkpoint import load_checkpoint, restore
+
+        self._t_start = time.perf_counter()
+        self.build()
+        ckpt = load_checkpoint(ckpt_path)
+        self.sim = type(self.sim)(self.model, dt=float(ckpt["dt"]), check_interval=self.sim.check_interval)
+        extra = restore(self.model, self.state, self.control, ckpt)
+        self.restore_extra(extra)
+        self.apply_controls()
+        self._open_products(out, resume=ckpt | {"extra": extra})
+        self.log.info("resumed from %s at step %d", ckpt_path.name, int(ckpt["step"]))
+        return self._loop(out, progress, created=False)
+
+    def _open_products(self, out: Path, resume: dict | None) -> None:
+        from gouge_warp.io.checkpoint import CheckpointManager
+        from gouge_warp.io.hdf5 import RunFile
+        from gouge_warp.io.vtk import PvdCollection
+
+        self.run_dir = out
+        self._handler = logging.FileHandler(out / "run.log")
+        self._handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
+        root = logging.getLogger("gouge_warp")
+        root.addHandler(self._handler)
+        root.setLevel(logging.INFO)
+        rows = None
+        if resume is None:
             write_json(out / "config.json", self.resolved_config())
             self.log.info("scene %s: %s", self.name, json.dumps(self.model.summary(), default=str))
-            series = SeriesWriter(out / "series.csv", list(self.series_columns))
             write_json(out / "series_units.json", dict(self.series_columns))
+        else:
+            rows = int(resume["extra"]["series_rows"])
+        self.series = SeriesWriter(out / "series.csv", list(self.series_columns), keep_rows=rows)
+        if resume is None:
+            self.run_file = RunFile(out / "run.h5", self.resolved_config(), overwrite=True)
+            self.run_file.write_model(self.model)
+        else:
+            self.run_file = RunFile.reopen(out / "run.h5", int(resume["step"]))
+        self.pvd = PvdCollection(out)
+        if resume is not None:
+            self.pvd.drop_after(float(resume["time"]))
+        self.checkpoints = CheckpointManager(out, every_seconds=self.config["checkpoint_every_s"], keep=2)
+        if resume is not None:
+            self.checkpoints.mark(int(resume["step"]))
+        self.records = len(self.series.rows)
+
+    def _snapshot(self, out: Path) -> None:
+        from gouge_warp.io.vtk import write_vtk_snapshot
+
+        t = self.state.time
+        dmg = self.damage.subgrain(self.state) if hasattr(self, "damage") else None
+        files = write_vtk_snapshot(out, self.pvd.next_index, t, self.model, self.state, damage=dmg)
+        self.pvd.add(t, files)
+        self.run_file.write_snapshot(self.model, self.state, time=t, damage=dmg)
+
+    def _checkpoint(self) -> None:
+        self.run_file.write_events(self.state.breakage_events(), self.model, dt=self.sim.dt)
+        self.run_file.flush()
+        extra = self.checkpoint_extra() | {"series_rows": len(self.series.rows)}
+        self.checkpoints.save(self.model, self.state, self.control, extra, dt=self.sim.dt)
+
+    def _loop(self, out: Path, progress: bool | None, created: bool) -> dict:
+        root = logging.getLogger("gouge_warp")
+        first = self.steps == 0
+        every = int(self.config["snapshot_every"])
+        try:
             bar = _Bar(self.name, progress)
-            self.steps = 0
-            first = True
+            if first and every:
+                self._snapshot(out)
             while not self.done():
                 n = self.next_chunk()
                 self.sim.run(self.state, self.control, n)
                 self.steps += n
                 first = False
-                series.append(self.record())
+                row = self.record()
+                self.series.append(row)
+                self.records += 1
+                self.run_file.append_series({k: (float(v), self.series_columns[k]) for k, v in row.items()
+                                             if k in self.series_columns}, step=self.state.step, time=self.state.time)
+                if every and self.records % every == 0:
+                    self._snapshot(out)
+                if self.checkpoints.due(self.state.step):
+                    self._checkpoint()
                 bar.update(self.progress_fraction(), self.progress_text(), self.steps)
             bar.close()
-            self.wall_time_s = time.perf_counter() - t_start
-            summary = self.summary(series) | dict(steps=self.steps, wall_time_s=self.wall_time_s,
-                                                   device=device_description(self.device))
+            if every:
+                self._snapshot(out)
+            self.wall_time_s = time.perf_counter() - self._t_start
+            summary = self.summary(self.series) | dict(steps=self.steps, wall_time_s=self.wall_time_s,
+                                                        device=device_description(self.device))
+            self.run_file.write_events(self.state.breakage_events(), self.model, dt=self.sim.dt)
+            self._checkpoint()
+            self.run_file.close()
+            self.series.close()
+            self.plots(out, self.series)
             write_json(out / "summary.json", summary)
-            series.close()
-            self.plots(out, series)
             self.log.info("finished: %s", json.dumps({k: _jsonable(v) for k, v in summary.items()}, default=str))
             return summary
         except BaseException:
-            self.log.exception("run failed")
-            if series is not None:
-                series.close()
+            self.log.exception("run failed at step %d", self.steps)
+            for closer in (self.series.close, self.run_file.close):
+                try:
+                    closer()
+                except Exception:
+                    pass
             if created and first:
-                root.removeHandler(handler)
-                handler.close()
+                root.removeHandler(self._handler)
+                self._handler.close()
                 shutil.rmtree(out, ignore_errors=True)
             raise
         finally:
-            root.removeHandler(handler)
-            handler.close()
+            root.removeHandler(self._handler)
+            self._handler.close()
+
+
+def resume_run(run_dir: Path, progress: bool | None = None) -> int:
+    """``gouge-warp resume DIR``: continue a run from its last good checkpoint."""
+    from gouge_warp.cli import scene_class
+    from gouge_warp.config import resolve
+    from gouge_warp.io.checkpoint import latest_checkpoint
+
+    if not (run_dir / "config.json").exists():
+        raise ValueError(f"{run_dir} is not a run folder (no config.json)")
+    if (run_dir / "summary.json").exists():
+        print(f"{run_dir}: the run is already finished (summary.json exists); nothing to do")
+        return 0
+    ckpt = latest_checkpoint(run_dir)
+    if ckpt is None:
+        raise ValueError(f"{run_dir} has no valid checkpoint to resume from; run it again with gouge-warp run")
+    saved = json.loads((run_dir / "config.json").read_text())
+    cls = scene_class(saved["scene"])
+    names = {p.name for p in cls.params()}
+    cfg = resolve(cls.params(), {k: v for k, v in saved.items() if k in names})
+    cfg["preset"] = saved.get("preset")
+    summary = cls(cfg).resume(run_dir, ckpt, progress)
+    print(json.dumps({k: v for k, v in summary.items() if not isinstance(v, dict)}, indent=1, default=str))
+    return 0
 
 
 class _Bar:

@@ -50,6 +50,8 @@ class BrazilianScene(Scene):
         "tiny": dict(disc_diameter=100e-6, subgrain_size=10e-6),
     }
     default_preset = "quick"
+    persist = ("gap0", "peak", "peak_strain", "first_break_strain", "failed", "failure_record", "widths", "strain",
+               "sigma", "snap_before")
     series_columns = {
         "time": "s", "axial_strain": "-", "sigma_eq": "Pa", "force_top": "N/m", "force_bottom": "N/m",
         "damage": "-", "broken_bonds": "-", "lateral_stress": "Pa", "kinetic_energy": "J/m",
@@ -87,7 +89,9 @@ class BrazilianScene(Scene):
             ]
         b.set_domain(x_mid - 0.8 * D, y_bot - 0.4 * D, x_mid + 0.8 * D, y_top + 0.4 * D)
         law = ContactLaw(**c.law_dict())
-        opts = ContactOptions(node_spacing=c["node_spacing"])
+        # The platens load the disc through its pole vertices: after failure one subgrain corner
+        # can carry the whole platen force, with overlaps near 30 % of a subgrain.
+        opts = ContactOptions(node_spacing=c["node_spacing"], overlap_fraction=0.4)
         self.model = b.finalize(law, device=self.device, precision=c["precision"], options=opts)
         overlaps = check_initial_overlaps(self.model)
         if overlaps:
@@ -117,6 +121,12 @@ class BrazilianScene(Scene):
         self.failure_record = None
         v_close = 2 * v
         self.steps_per_record = max(1, int(round(c["record_strain"] * D / (v_close * self.sim.dt))))
+
+    def restore_extra(self, extra: dict) -> None:
+        super().restore_extra(extra)
+        self.widths = [tuple(w) for w in self.widths]
+        if self.snap_before is not None:
+            self.snap_before = tuple(np.array(x, dtype=float) for x in self.snap_before)
 
     def _platen_gap(self) -> float:
         q = self.state.body_q.numpy()

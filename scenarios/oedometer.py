@@ -50,6 +50,7 @@ class OedometerScene(Scene):
         "grains40": dict(n_grains=40, box_size=200e-6),
     }
     default_preset = "reference"
+    persist = ("h0", "strain", "stress", "map_strains")
     series_columns = {"time": "s", "wall_height": "m", "vertical_strain": "-", "vertical_stress": "Pa",
                       "damage": "-", "broken_bonds": "-", "kinetic_energy": "J/m"}
 
@@ -91,7 +92,6 @@ class OedometerScene(Scene):
             self.map_strains = sorted(float(s) for s in str(c["map_strains"]).split(",") if s.strip())
         except ValueError:
             raise ValueError(f"map_strains must be comma-separated numbers, got {c['map_strains']!r}") from None
-        self.maps: list[tuple[float, np.ndarray, np.ndarray]] = []
 
     def next_chunk(self) -> int:
         return self.steps_per_record
@@ -108,8 +108,7 @@ class OedometerScene(Scene):
             self.h0 = h
         self.strain = 0.0 if self.h0 is None else (self.h0 - h) / self.h0
         while self.map_strains and self.strain >= self.map_strains[0]:
-            self.maps.append((self.map_strains.pop(0), self.state.body_q.numpy().copy(),
-                              self.damage.subgrain(self.state)))
+            self._damage_map(self.map_strains.pop(0))
         broken = int(self.model.n_bonds - self.state.bond_intact.numpy()[: self.model.n_bonds].sum())
         qd = self.state.body_qd.numpy()
         dyn = self.model.body_kinematic_np == 0
@@ -117,6 +116,12 @@ class OedometerScene(Scene):
         return dict(time=self.steps * self.sim.dt, wall_height=h, vertical_strain=self.strain,
                     vertical_stress=self.stress, damage=self.damage.sample(self.state), broken_bonds=broken,
                     kinetic_energy=ke)
+
+    def _damage_map(self, strain: float) -> None:
+        from gouge_warp.io.plots import plot_bodies
+
+        plot_bodies(self.run_dir / f"damage_map_{strain:.3f}.png", self.model, self.state.body_q.numpy().copy(),
+                    self.damage.subgrain(self.state), "damage", f"vertical strain {strain:.3f}", vmin=0, vmax=1)
 
     def done(self) -> bool:
         # safety net: the wall never travels more than the box height
@@ -149,8 +154,5 @@ class OedometerScene(Scene):
                     xlabel="vertical strain", title=f"oedometer, {self.sample.n_grains} grains")
         plot_curves(run_dir / "damage_strain.png", strain, {"damage": series.array("damage")},
                     xlabel="vertical strain", title="average subgrain damage")
-        for s, q, d in self.maps:
-            plot_bodies(run_dir / f"damage_map_{s:.3f}.png", self.model, q, d, "damage",
-                        f"vertical strain {s:.3f}", vmin=0, vmax=1)
         plot_bodies(run_dir / "damage_map_final.png", self.model, self.state.body_q.numpy().copy(),
                     self.damage.subgrain(self.state), "damage", f"final, strain {self.strain:.3f}", vmin=0, vmax=1)

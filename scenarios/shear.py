@@ -82,6 +82,16 @@ class ShearScene(Scene):
         "compaction": "-", "damage": "-", "damage_relative": "-", "inertial_number": "-", "broken_bonds": "-",
     }
     PHASES = ("approach", "ramp", "hold", "shear")
+    persist = ("phase", "t", "t_phase", "disp", "h_shear", "hold_ref", "sigma", "target", "errors",
+               "max_inertial", "map_disps", "damage_reference")
+
+    @property
+    def damage_reference(self):
+        return self.damage._reference.astype(int).tolist()
+
+    @damage_reference.setter
+    def damage_reference(self, value):
+        self.damage._reference = np.asarray(value, dtype=bool)
 
     # -- build --------------------------------------------------------------------------------
     def build(self) -> None:
@@ -137,7 +147,6 @@ class ShearScene(Scene):
             self.map_disps = sorted(float(v) for v in str(c["map_displacements"]).split(",") if v.strip())
         except ValueError:
             raise ValueError(f"map_displacements must be comma-separated numbers, got {c['map_displacements']!r}") from None
-        self.maps: list = []
 
     # -- helpers ------------------------------------------------------------------------------
     def thickness(self) -> float:
@@ -189,8 +198,7 @@ class ShearScene(Scene):
                                      inertial, self.disp)
                 self.max_inertial = max(self.max_inertial, inertial)
             while self.map_disps and self.disp >= self.map_disps[0] - 1e-12:
-                self.maps.append((self.map_disps.pop(0), self.state.body_q.numpy().copy(),
-                                  self.damage.subgrain(self.state, relative=True), self._force_chains()))
+                self._maps(self.map_disps.pop(0))
         self._advance_phase(h)
         return row
 
@@ -206,7 +214,7 @@ class ShearScene(Scene):
             self.log.info("top block touched the gouge at t = %.3g s; servo on", self.t)
         elif self.phase == "ramp" and self.t_phase >= c["ramp_time"]:
             self._set_target(c["normal_stress"])
-            self.phase, self.t_phase, self.hold_ref = "hold", 0.0, (0.0, h)
+            self.phase, self.t_phase, self.hold_ref = "hold", 0.0, [0.0, h]
             self.log.info("normal stress reached %.3g Pa at t = %.3g s; holding", self.sigma, self.t)
         elif self.phase == "hold":
             t_ref, h_ref = self.hold_ref
@@ -223,10 +231,9 @@ class ShearScene(Scene):
                     self.control.set_wall_velocity(self.top, c["shear_velocity"], 0.0, 0.0)
                     self.log.info("compaction steady (h = %.6g m); shearing at %.3g m/s", h, c["shear_velocity"])
                     if self.map_disps and self.map_disps[0] <= 0.0:
-                        self.maps.append((self.map_disps.pop(0), self.state.body_q.numpy().copy(),
-                                          self.damage.subgrain(self.state, relative=True), self._force_chains()))
+                        self._maps(self.map_disps.pop(0))
                 else:
-                    self.hold_ref = (self.t_phase, h)
+                    self.hold_ref = [self.t_phase, h]
 
     def state_qd_zero_top(self) -> None:
         """Stop the top block before the servo takes it over (no carried-over approach speed)."""
@@ -304,14 +311,20 @@ class ShearScene(Scene):
         plot_curves(run_dir / "servo.png", series.array("time"),
                     {"normal stress (MPa)": series.array("normal_stress") / 1e6,
                      "target (MPa)": series.array("target_stress") / 1e6}, xlabel="time (s)", title="normal-stress servo")
-        for disp, q, dmg, (segs, force) in self.maps:
-            tag = f"{disp * 1e3:.2f}mm"
-            plot_bodies(run_dir / f"damage_map_{tag}.png", self.model, q, dmg, "damage since shear start",
-                        f"shear displacement {disp * 1e3:.2f} mm", vmin=0, vmax=1)
-            if len(force):
-                w = 0.3 + 3.0 * force / force.max()
-                import matplotlib
 
-                colours = matplotlib.colormaps["inferno"](force / force.max())
-                plot_bodies(run_dir / f"force_chains_{tag}.png", self.model, q, None, "", f"contact forces, "
-                            f"{disp * 1e3:.2f} mm (max {force.max():.3g} N/m)", lines=[(segs, w, colours)])
+    def _maps(self, disp: float) -> None:
+        """Damage map and force-chain picture now (written at once: nothing to keep for a resume)."""
+        import matplotlib
+
+        from gouge_warp.io.plots import plot_bodies
+
+        q = self.state.body_q.numpy().copy()
+        segs, force = self._force_chains()
+        tag = f"{disp * 1e3:.2f}mm"
+        plot_bodies(self.run_dir / f"damage_map_{tag}.png", self.model, q, self.damage.subgrain(self.state, True),
+                    "damage since shear start", f"shear displacement {disp * 1e3:.2f} mm", vmin=0, vmax=1)
+        if len(force):
+            w = 0.3 + 3.0 * force / force.max()
+            colours = matplotlib.colormaps["inferno"](force / force.max())
+            plot_bodies(self.run_dir / f"force_chains_{tag}.png", self.model, q, None, "",
+                        f"contact forces, {disp * 1e3:.2f} mm (max {force.max():.3g} N/m)", lines=[(segs, w, colours)])
