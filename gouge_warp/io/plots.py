@@ -62,7 +62,7 @@ def plot_bodies(path: Path, model, q: np.ndarray, values: np.ndarray | None, lab
     pc = PolyCollection([polys[k] * 1e6 for k in sel], array=np.ma.masked_invalid(vals), cmap=cmap,
                         edgecolors="k", linewidths=0.15)
     pc.set_clim(vmin, vmax)
-    pc.cmap.set_bad("0.8")
+    pc.set_cmap(pc.cmap.with_extremes(bad="0.8"))
     ax.add_collection(pc)
     if walls:
         wall_polys = [polys[k] * 1e6 for k in range(n) if kin[k]]

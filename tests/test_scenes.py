@@ -1,0 +1,75 @@
+"""Scenes end to end on small configurations: products, resume identity, sweeps."""
+
+import json
+
+import numpy as np
+import pytest
+
+from gouge_warp.scenarios.base import resume_run
+from gouge_warp.scenarios.brazilian import BrazilianScene
+
+MICRO = dict(disc_diameter=60e-6, subgrain_size=10e-6, platen_velocity=1.0, max_strain=0.004, record_strain=1e-4,
+             snapshot_every=10, device="cpu")
+
+
+def micro(**kw):
+    return BrazilianScene(BrazilianScene.configure("quick", None, MICRO | kw))
+
+
+def test_brazilian_products(tmp_path):
+    out = tmp_path / "run"
+    summary = micro().run(out, progress=False)
+    for key in ("diametral_strength_pa", "first_failure_strain", "young_modulus_pa", "final_damage", "n_subgrains",
+                "n_bonds", "steps", "wall_time_s", "device"):
+        assert key in summary
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["seed"] == 0 and cfg["scene"] == "brazilian" and "code_version" in cfg and "device_description" in cfg
+    header = (out / "series.csv").read_text().splitlines()[0].split(",")
+    assert {"time", "axial_strain", "sigma_eq", "damage"} <= set(header)
+    for name in ("stress_strain.png", "damage_strain.png", "disc_final.png", "run.h5", "snapshots.pvd", "run.log"):
+        assert (out / name).exists(), name
+    assert summary["diametral_strength_pa"] > 0
+
+
+def test_resume_continues_identically(tmp_path, monkeypatch):
+    """A run interrupted after a checkpoint and resumed gives the same series as an
+    uninterrupted run (CPU: bit for bit)."""
+    full = tmp_path / "full"
+    micro().run(full, progress=False)
+    cut = tmp_path / "cut"
+    scene = micro(checkpoint_every_s=1e-9)
+    calls = {"n": 0}
+    original = BrazilianScene.record
+
+    def interrupted(self):
+        calls["n"] += 1
+        if calls["n"] == 15:
+            raise KeyboardInterrupt("simulated crash")
+        return original(self)
+
+    monkeypatch.setattr(BrazilianScene, "record", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        scene.run(cut, progress=False)
+    monkeypatch.setattr(BrazilianScene, "record", original)
+    assert not (cut / "summary.json").exists()
+    assert resume_run(cut, progress=False) == 0
+    a = np.loadtxt(full / "series.csv", delimiter=",", skiprows=1)
+    b = np.loadtxt(cut / "series.csv", delimiter=",", skiprows=1)
+    assert a.shape == b.shape
+    assert np.array_equal(a, b, equal_nan=True)
+    from gouge_warp.io.checkpoint import latest_checkpoint, load_checkpoint
+
+    ca, cb = (load_checkpoint(latest_checkpoint(p)) for p in (full, cut))
+    for name in ("body_q", "body_qd", "slot_tangential", "bond_intact"):
+        assert np.array_equal(ca["state"][name], cb["state"][name]), name
+    sa, sb = (json.loads((p / "summary.json").read_text()) for p in (full, cut))
+    assert sa["diametral_strength_pa"] == sb["diametral_strength_pa"]
+
+
+def test_resume_of_finished_run_is_a_noop(tmp_path, capsys):
+    out = tmp_path / "run"
+    micro().run(out, progress=False)
+    before = (out / "series.csv").read_text()
+    assert resume_run(out, progress=False) == 0
+    assert "already finished" in capsys.readouterr().out
+    assert (out / "series.csv").read_text() == before
