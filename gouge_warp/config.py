@@ -102,6 +102,7 @@ def common_params() -> list[Param]:
         Param("precision", "float64", kind=str, choices=("float64", "float32"), doc="state precision"),
         Param("node_spacing", None, "m", 0, None, "extra contour nodes on subgrain edges (None: vertices only)",
               nullable=True),
+        Param("skin", None, "m", 0, None, "broadphase skin (None: 0.1 x the median segment length)", nullable=True),
         Param("lattice_noise", 0.3, "-", 0, 0.5, "seed noise of the subgrain lattice, fraction of subgrain_size",
               low_open=False),
         Param("check_interval", 200, "steps", 1, None, "steps between status checks", kind=int, low_open=False),
@@ -158,7 +159,14 @@ def read_config_file(path: str | Path) -> dict:
     if not p.is_file():
         raise ValueError(f"config file {str(p)!r} does not exist")
     text = p.read_text()
-    data = json.loads(text) if p.suffix == ".json" else tomllib.loads(text)
+    try:
+        data = json.loads(text) if p.suffix == ".json" else tomllib.loads(text)
+    except ValueError as e:  # json.JSONDecodeError and tomllib.TOMLDecodeError: name the file
+        kind = "JSON" if p.suffix == ".json" else "TOML"
+        raise ValueError(f"config file {str(p)!r} is not valid {kind}: {e}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"config file {str(p)!r} must hold a table of name = value pairs, "
+                         f"got a {type(data).__name__}")
     if "parameters" in data and isinstance(data["parameters"], dict):
         data = data["parameters"]
     return data

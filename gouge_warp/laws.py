@@ -15,13 +15,18 @@ import math
 from dataclasses import asdict, dataclass, fields
 
 
-def _check_positive(name: str, value: float, allow_zero: bool = False) -> float:
+def _check_positive(name: str, value: float, allow_zero: bool = False, high: float | None = None,
+                    high_open: bool = False, note: str = "") -> float:
+    """value as a float, or ValueError naming the parameter and its whole allowed range."""
+    left = "[0" if allow_zero else "(0"
+    right = "inf)" if high is None else (f"{high:g})" if high_open else f"{high:g}]")
+    rng = f"{left}, {right}{note}"
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
-        rng = "[0, inf)" if allow_zero else "(0, inf)"
+        raise ValueError(f"{name} must be a number in {rng}, got {value!r}") from None
+    too_high = high is not None and (v >= high if high_open else v > high)
+    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero) or too_high:
         raise ValueError(f"{name} must be in {rng}, got {value!r}")
     return v
 
@@ -52,12 +57,9 @@ class ContactLaw:
     def __post_init__(self):
         _check_positive("k_n", self.k_n)
         _check_positive("k_t", self.k_t)
-        mu = _check_positive("mu_p", self.mu_p, allow_zero=True)
-        if mu > 10:
-            raise ValueError(f"mu_p must be in [0, 10], got {self.mu_p!r}")
-        g = _check_positive("gamma", self.gamma, allow_zero=True)
-        if g >= 1:
-            raise ValueError(f"gamma must be in [0, 1) (normalised damping ratio), got {self.gamma!r}")
+        _check_positive("mu_p", self.mu_p, allow_zero=True, high=10.0)
+        _check_positive("gamma", self.gamma, allow_zero=True, high=1.0, high_open=True,
+                        note=" (normalised damping ratio)")
         _check_positive("gap_ini", self.gap_ini, allow_zero=True)
         _check_positive("pass_stiffness_factor", self.pass_stiffness_factor)
         _check_positive("pass_strength_factor", self.pass_strength_factor)

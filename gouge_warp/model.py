@@ -63,14 +63,19 @@ def validate_polygon(vertices, name: str) -> np.ndarray:
     if np.any(lengths <= 1e-9 * scale):
         k = int(np.argmin(lengths))
         raise GeometryError(f"{name}: duplicate consecutive vertices at index {k} (zero-length edge)")
+    import shapely
+
     area, _, _ = polygon_properties(v)
-    if abs(area) <= 1e-12 * scale * scale:
+    poly = shapely.Polygon(v)
+    tiny = 1e-12 * scale * scale
+    # Crossing edges first: the signed area of a bow-tie is the difference of its lobes, so it
+    # can be zero or negative, and "zero area" or "clockwise" would be the wrong diagnosis.
+    if not poly.is_valid and shapely.make_valid(poly).area > tiny:
+        raise GeometryError(f"{name}: polygon is not simple ({shapely.is_valid_reason(poly)})")
+    if abs(area) <= tiny:
         raise GeometryError(f"{name}: polygon has zero area")
     if area < 0:
         raise GeometryError(f"{name}: vertices are clockwise; give them counter-clockwise")
-    import shapely
-
-    poly = shapely.Polygon(v)
     if not poly.is_valid:
         raise GeometryError(f"{name}: polygon is not simple ({shapely.is_valid_reason(poly)})")
     return v
@@ -117,7 +122,7 @@ class ContactOptions:
     contact_margin: free-contact detection distance beyond touching, m (None: 2 % of the median
         subgrain segment length); bonded models add the largest bond opening.
     slots_per_node: contact slots per node (partner bodies a node can touch at once).
-    cell_capacity: segments per grid cell (None: twice the initial maximum, at least 32).
+    cell_capacity: segments per grid cell (None: four times the initial maximum, at least 64).
     overlap_fraction: an overlap deeper than this fraction of the median subgrain size stops the
         run (tunnelling guard); candidates 1.5 times deeper are not contacts at all.
     """

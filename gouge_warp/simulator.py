@@ -57,13 +57,11 @@ def _grid_launches(model, state):
     ]
 
 
-def _narrow_launch(model, state, first_contact: bool = False):
-    """first_contact: accept new contacts as deep as known ones (the initial detection, which
-    must see initial overlaps to report them)."""
+def _narrow_launch(model, state):
     T = model.types
     s = T.scalar
     kern = narrowphase.build(model.precision, model.periodic)
-    new_limit = model.penetration_limit if first_contact else model.new_contact_limit
+    new_limit = model.new_contact_limit
     return (kern, model.n_nodes, [
         model.node_body, model.node_next, model.body_kinematic, T.vec2(*model.grid_origin), s(1.0 / model.cell_size),
         model.nx, model.ny, model.cell_capacity, model.slots, s(model.detection), s(model.penetration_limit),
@@ -88,7 +86,7 @@ def detect_contacts(model) -> dict[str, np.ndarray]:
         model.cell_capacity = model.options.cell_capacity or 256
     while True:
         state = State(model)
-        for kern, dim, inputs in _grid_launches(model, state) + [_narrow_launch(model, state, first_contact=True)]:
+        for kern, dim, inputs in _grid_launches(model, state) + [_narrow_launch(model, state)]:
             wp.launch(kern, dim=dim, inputs=inputs, device=model.device)
         status = state.status.numpy()
         if status[0] & STATUS_CELL_OVERFLOW and model.options.cell_capacity is None:
@@ -97,7 +95,8 @@ def detect_contacts(model) -> dict[str, np.ndarray]:
         break
     counts = state.cell_count.numpy()
     if model.options.cell_capacity is None:
-        model.cell_capacity = int(max(32, 2 * counts.max()))
+        # compaction and fragments crowd cells during a run: four times the initial need
+        model.cell_capacity = int(max(64, 4 * counts.max()))
     return dict(partner=state.c_partner.numpy(), gap=state.c_gap.numpy(), segment=state.c_segment.numpy(),
                 status=status, max_cell_count=int(counts.max()))
 
@@ -263,26 +262,37 @@ class Simulator:
 
 
 def check_initial_overlaps(model, tolerance: float | None = None) -> list[tuple[str, str, float]]:
-    """Pairs of bodies whose contours overlap by more than ``tolerance`` (m) at the start.
+    """Pairs of bodies whose polygons overlap at the start, by exact polygon intersection (shapely).
 
-    Bonded contacts are exempt (their reference gap is taken at the start). Returns
-    (body name, partner name, gap in m) for the worst node of each offending pair.
+    tolerance: overlaps thinner than this (m; default 1 % of the median subgrain size) are
+    ignored; bonded pairs are exempt (they share edges). Periodic images are checked too.
+    Returns (body name, partner name, overlap depth estimate in m = -area / shared length),
+    deepest first. Walls do not overlap each other by construction and are not compared.
     """
+    import shapely
+    import shapely.affinity
+
     tol = tolerance if tolerance is not None else 0.01 * model.median_size
-    cand = detect_contacts(model)
-    partner, gap = cand["partner"], cand["gap"]
-    node = np.repeat(np.arange(model.n_nodes), model.slots)
-    a = model.node_body_np[node]
-    bad = (partner >= 0) & (gap < -tol)
-    if model.n_bond_pairs:
-        key = np.minimum(a, partner).astype(np.int64) * model.n_bodies + np.maximum(a, partner)
-        pk = model.bond_pairs_np[:, 0] * model.n_bodies + model.bond_pairs_np[:, 1]
-        bad &= ~np.isin(key, pk)
-    worst: dict[tuple[int, int], float] = {}
-    for j in np.flatnonzero(bad):
-        pair = (int(min(a[j], partner[j])), int(max(a[j], partner[j])))
-        worst[pair] = min(worst.get(pair, 0.0), float(gap[j]))
-    return [(model.body_names[i], model.body_names[k], g) for (i, k), g in sorted(worst.items(), key=lambda x: x[1])]
+    polys = [shapely.Polygon(v) for v in model.body_vertices_world(model.q0_np)]
+    tree = shapely.STRtree(polys)
+    shifts = [0.0] + ([-model.period, model.period] if model.periodic else [])
+    bonded = {tuple(p) for p in model.bond_pairs_np.tolist()}
+    kin = model.body_kinematic_np
+    found: dict[tuple[int, int], float] = {}
+    for shift in shifts:
+        moved = [shapely.affinity.translate(p, shift) for p in polys] if shift else polys
+        left, right = tree.query(moved, predicate="intersects")
+        for i, j in zip(left.tolist(), right.tolist()):
+            if i == j or (kin[i] and kin[j]) or (min(i, j), max(i, j)) in bonded:
+                continue
+            inter = moved[i].intersection(polys[j])
+            if inter.area <= 0:
+                continue
+            depth = inter.area / max(inter.length / 2, 1e-300)  # area over half its perimeter
+            if depth > tol:
+                key = (min(i, j), max(i, j))
+                found[key] = max(found.get(key, 0.0), depth)
+    return [(model.body_names[i], model.body_names[k], -d) for (i, k), d in sorted(found.items(), key=lambda x: -x[1])]
 
 
 def warn_if(condition: bool, message: str) -> None:

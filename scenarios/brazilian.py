@@ -91,7 +91,7 @@ class BrazilianScene(Scene):
         law = ContactLaw(**c.law_dict())
         # The platens load the disc through its pole vertices: after failure one subgrain corner
         # can carry the whole platen force, with overlaps near 30 % of a subgrain.
-        opts = ContactOptions(node_spacing=c["node_spacing"], overlap_fraction=0.4)
+        opts = ContactOptions(node_spacing=c["node_spacing"], skin=c["skin"], overlap_fraction=0.4)
         self.model = b.finalize(law, device=self.device, precision=c["precision"], options=opts)
         overlaps = check_initial_overlaps(self.model)
         if overlaps:

@@ -75,7 +75,7 @@ class OedometerScene(Scene):
         b.set_domain(-t, -t, L + t, L + t)
         law = ContactLaw(**c.law_dict())
         self.model = b.finalize(law, device=self.device, precision=c["precision"],
-                                options=ContactOptions(node_spacing=c["node_spacing"]))
+                                options=ContactOptions(node_spacing=c["node_spacing"], skin=c["skin"]))
         overlaps = check_initial_overlaps(self.model)
         if overlaps:
             a, bn, g = overlaps[0]

@@ -94,16 +94,21 @@ class ShearScene(Scene):
         self.damage._reference = np.asarray(value, dtype=bool)
 
     # -- build --------------------------------------------------------------------------------
-    def build(self) -> None:
+    def make_sample(self):
+        """The gouge sample (a geometry Sample with walls "bottom_block" and "top_block")."""
         from gouge_warp.geometry.presets import shear_sample
 
         c = self.config
-        self.sample = s = shear_sample(
+        return shear_sample(
             n_grains=c["n_grains"], d50=c["d50"], subgrain_size=c["subgrain_size"],
             layer_thickness=c["layer_thickness"], period_length=c["period_length"], tooth_height=c["tooth_height"],
             tooth_spacing=c["tooth_spacing"], seed=c["seed"], tooth_base_width=c["tooth_base_width"],
             tooth_tip_width=c["tooth_tip_width"], block_thickness=c["block_thickness"],
             lattice_noise=c["lattice_noise"], gap_ini=c["gap_ini"])
+
+    def build(self) -> None:
+        c = self.config
+        self.sample = s = self.make_sample()
         L = c["period_length"]
         b = ModelBuilder(periodic_x=(0.0, L))
         for k, poly in enumerate(s.polygons):
@@ -116,7 +121,7 @@ class ShearScene(Scene):
         b.set_domain(0.0, y0 - t, L, y1 + t)
         law = ContactLaw(**c.law_dict())
         self.model = b.finalize(law, device=self.device, precision=c["precision"],
-                                options=ContactOptions(node_spacing=c["node_spacing"]))
+                                options=ContactOptions(node_spacing=c["node_spacing"], skin=c["skin"]))
         overlaps = check_initial_overlaps(self.model)
         if overlaps:
             a, bn, g = overlaps[0]

@@ -89,6 +89,24 @@ def _split_params(subgrain_size, lattice_noise, sliver_fraction, vertex_merge_fr
     return float(outline_spacing)
 
 
+def _check_teeth_fit_the_layer(profile: ToothProfile, layer_thickness: float) -> None:
+    """The teeth of the two blocks must not reach past each other's tips.
+
+    With the mean free thickness h, the tip-to-tip distance is h + 2 A / s - 2 H (A: tooth area,
+    s: spacing, H: height), i.e. h - H (2 - (b + t) / s) for base and tip widths b and t; at zero
+    or below the top teeth would shear straight through the bottom ones.
+    """
+    shape = 2.0 - (profile.tooth_base_width + profile.tooth_tip_width) / profile.tooth_spacing
+    if shape <= 0.0 or profile.tooth_height * shape < layer_thickness:
+        return
+    limit = layer_thickness / shape
+    raise ValueError(
+        f"tooth_height must be in [0, {limit:g}) m for layer_thickness = {layer_thickness:g} m: teeth of "
+        f"{profile.tooth_height:g} m overlap the other block's teeth across the layer (tip-to-tip distance "
+        f"{layer_thickness - profile.tooth_height * shape:g} m); lower tooth_height or raise layer_thickness"
+    )
+
+
 # --- assembly -------------------------------------------------------------------------------
 def _streams(seed: int, n_grains: int):
     ss = np.random.SeedSequence(seed)
@@ -267,7 +285,14 @@ def oedometer_sample(
     n = _int("n_grains", n_grains, 1, 100000)
     box = _num("box_size", box_size, 0.0, 1.0, lo_open=True)
     height = box if box_height is None else _num("box_height", box_height, 0.05 * box, 20.0 * box)
-    dg = _num("grain_diameter", grain_diameter, 0.0, 0.5 * min(box, height), lo_open=True)
+    dg = _num("grain_diameter", grain_diameter, 0.0, math.inf, lo_open=True)
+    if dg > 0.5 * min(box, height):
+        # the box cannot be smaller than the grains: name both sides of the comparison
+        raise ValueError(
+            f"grain_diameter must be in (0, {0.5 * min(box, height):g}] m (half the smaller side of the box: "
+            f"box_size = {box:g} m, box_height = {height:g} m), got {grain_diameter!r}; enlarge box_size "
+            "or lower grain_diameter"
+        )
     d = _num("subgrain_size", subgrain_size, dg / 200.0, dg)
     spread = _num("size_spread", size_spread, 0.0, 1.0)
     spacing = _split_params(d, lattice_noise, sliver_fraction, vertex_merge_fraction, gap_ini, outline_spacing)
@@ -350,6 +375,8 @@ def shear_sample(
     size_spread: standard deviation of ln(grain diameter).
     tooth_height, tooth_spacing, tooth_base_width, tooth_tip_width: trapezoidal teeth (m);
         bottom tooth centres at (k + 1/4) tooth_spacing, top ones at (k + 3/4) tooth_spacing.
+        The teeth of the two blocks must not overlap across the layer: tooth_height <
+        layer_thickness / (2 - (tooth_base_width + tooth_tip_width) / tooth_spacing).
     block_thickness: slab thickness of each block behind its base line (m).
     walls: "bottom_block" and "top_block", CCW polygons spanning exactly [0, period_length].
     Other parameters as in oedometer_sample (packing_gap default 2e-3 d50).
@@ -375,6 +402,7 @@ def shear_sample(
     _num("block_thickness", block_thickness, 0.0, 10.0, lo_open=True)
     profile = ToothProfile(float(tooth_height), float(tooth_spacing), float(tooth_base_width), float(tooth_tip_width))
     profile.teeth_per_period(length)
+    _check_teeth_fit_the_layer(profile, h)
     spacing = _split_params(d, lattice_noise, sliver_fraction, vertex_merge_fraction, gap_ini, outline_spacing)
     gap = 2e-3 * dg if packing_gap is None else packing_gap
     gap = _num("packing_gap", gap, float(gap_ini), 0.05 * dg, lo_open=True)

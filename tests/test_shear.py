@@ -1,0 +1,87 @@
+"""Direct shear scene: the servo, friction and compaction definitions, periodicity, teeth."""
+
+import numpy as np
+import pytest
+
+from gouge_warp.geometry.sample import Sample
+from gouge_warp.scenarios.shear import ShearScene
+
+L, H, W = 1e-3, 0.2e-3, 0.4e-3  # period, block height and width (m)
+
+
+def box(x0, y0, x1, y1):
+    return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=float)
+
+
+class BlockScene(ShearScene):
+    """One rigid block between two flat periodic walls: a Coulomb slider under the servo."""
+
+    shift = 0.0
+
+    def make_sample(self):
+        x0 = 0.3 * L + self.shift
+        return Sample(
+            polygons=[box(x0, 0.0, x0 + W, H)], grain_id=np.zeros(1, np.int32), bonds=np.zeros((0, 2), np.int32),
+            bond_length=np.zeros(0), grain_outlines=[box(x0, 0.0, x0 + W, H)],
+            domain=dict(x0=0.0, x1=L, y0=0.0, y1=H, periodic_x=True),
+            walls={"bottom_block": box(self.shift, -0.1e-3, L + self.shift, 0.0),
+                   "top_block": box(self.shift, H + 1e-6, L + self.shift, H + 0.1e-3)},
+            solid_fraction=W / L, info={"layer": {"layer_thickness": H}})
+
+
+SLIDER = dict(period_length=L, block_thickness=0.1e-3, normal_stress=20e6, shear_velocity=0.1,
+              shear_displacement=4e-6, record_displacement=0.1e-6, approach_velocity=0.5, ramp_time=2e-5,
+              hold_window=4e-6, max_hold_time=6e-5, map_displacements="", d50=W, snapshot_every=0, mu_p=0.5)
+
+
+def run_block(tmp_path, device, name="run", shift=0.0, **kw):
+    cfg = BlockScene.configure("reference", None, SLIDER | {"device": device} | kw)
+    scene = BlockScene(cfg)
+    scene.shift = shift
+    summary = scene.run(tmp_path / name, progress=False)
+    data = np.genfromtxt(tmp_path / name / "series.csv", delimiter=",", names=True)
+    return scene, summary, data
+
+
+def test_block_slider_friction_is_mu_and_servo_holds(tmp_path, device):
+    scene, summary, data = run_block(tmp_path, device)
+    shear = data["phase"] == ShearScene.PHASES.index("shear")
+    assert shear.sum() > 10
+    mu = data["friction"][shear]
+    last = data["shear_displacement"][shear] >= 0.6 * data["shear_displacement"][shear][-1]
+    # once sliding, the friction the scene measures is the contact friction
+    assert np.mean(mu[last]) == pytest.approx(0.5, rel=0.02)
+    assert summary["steady_friction"] == pytest.approx(0.5, rel=0.02)
+    # a rigid block does not compact
+    assert abs(summary["final_compaction"]) < 1e-3
+    # the servo holds sigma_N within the stated tolerance (5 %) while shearing
+    assert summary["servo_rms_error_relative"] < 0.05
+    err = np.abs(data["servo_error"][shear]) / 20e6
+    assert err.max() < 0.1
+
+
+def test_half_period_shift_gives_the_same_friction(tmp_path):
+    _, _, a = run_block(tmp_path, "cpu", "a")
+    _, _, b = run_block(tmp_path, "cpu", "b", shift=0.5 * L)
+    assert a.shape == b.shape
+    for name in ("friction", "normal_stress", "layer_thickness"):
+        assert np.allclose(a[name], b[name], rtol=1e-6, atol=1e-9 * np.nanmax(np.abs(a[name])), equal_nan=True), name
+
+
+def test_no_body_leaves_the_periodic_domain(tmp_path, device):
+    scene, _, _ = run_block(tmp_path, device, shear_velocity=1.0, shear_displacement=20e-6, record_displacement=1e-6)
+    q = scene.state.body_q.numpy()
+    dyn = scene.model.body_kinematic_np == 0
+    assert np.all((q[dyn, 0] >= 0.0) & (q[dyn, 0] < L))
+
+
+def test_teeth_no_tunnelling_at_reference_velocity(tmp_path, device):
+    """A short shear of the small gouge at V3 = 1 m/s: no node goes deep into a tooth or a grain."""
+    cfg = ShearScene.configure("small", None, dict(device=device, shear_velocity=1.0, shear_displacement=10e-6,
+                                                   ramp_time=5e-6, hold_window=2e-6, max_hold_time=1e-5,
+                                                   record_displacement=1e-6, map_displacements="",
+                                                   snapshot_every=0))
+    scene = ShearScene(cfg)
+    scene.run(tmp_path / "teeth", progress=False)
+    deepest = -float(scene.state.min_gap.numpy()[0])
+    assert deepest < 0.05 * cfg["subgrain_size"]

@@ -1,0 +1,592 @@
+"""Stability on hard cases: time step against the estimate, blow-ups, initial overlaps, fast
+impacts, slivers, breakage cascades, the periodic seam at speed, run folders after a failure,
+and (slow, ``-m slow``) a 1e6-step run.
+
+Tests marked xfail document a check the engine still lacks (see each reason); they turn into
+passes once the engine has it (strict=False).
+"""
+
+import math
+import re
+
+import numpy as np
+import pytest
+import shapely
+from scenes import elastic_energy, kinetic_energy, make, momentum, ngon, random_packing, rect
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from gouge_warp.config import Param
+from gouge_warp.errors import BufferOverflowError, InstabilityError
+from gouge_warp.geometry.presets import brazilian_sample
+from gouge_warp.geometry.teeth import ToothProfile, toothed_block
+from gouge_warp.io.checkpoint import checkpoint_path, latest_checkpoint, load_checkpoint, restore, save_checkpoint
+from gouge_warp.laws import ContactLaw
+from gouge_warp.model import ContactOptions, ModelBuilder
+from gouge_warp.scenarios.base import Scene
+from gouge_warp.simulator import Simulator, check_initial_overlaps
+
+A = 20e-6
+KN = 1e15
+STRONG = 1e12  # Pa: bonds that never break in these tests
+
+
+def bonded_pair(device, gamma=0.0):
+    """Two bonded blocks vibrating against each other: a contact that lasts the whole run."""
+    b = ModelBuilder()
+    b.add_body(rect(0, 0, A, A), velocity=(0.0, 0.1), name="lower block")
+    b.add_body(rect(0, A, A, A), velocity=(0.05, -0.1), name="upper block")
+    b.add_bonds([(0, 1)])
+    law = ContactLaw(k_n=KN, k_t=KN, k_bond=KN, t_bond=STRONG, c_bond=STRONG, gamma=gamma, gap_ini=1e-10)
+    return b.finalize(law, device=device)
+
+
+def total_energy(model, state):
+    return kinetic_energy(model, state) + elastic_energy(model, state)
+
+
+def step_in_message(err) -> int:
+    return int(re.search(r"at step (\d+)", str(err)).group(1))
+
+
+# -- time step -----------------------------------------------------------------------------------
+def test_dt_above_the_critical_estimate_is_refused_before_the_run(device):
+    model = bonded_pair(device)
+    dtc = model.dt_critical
+    with pytest.raises(ValueError, match=r"exceeds the critical time step estimate .*set by (lower|upper) block"):
+        Simulator(model, dt=1.01 * dtc)
+    with pytest.raises(ValueError, match=r"dt_safety must be in \(0, 1\]"):
+        Simulator(model, dt_safety=1.5)
+    sim = Simulator(model)
+    assert sim.dt == pytest.approx(0.5 * dtc)  # stated default: half the estimate
+    state, control = model.state(), model.control()
+    with pytest.raises(ValueError, match="critical time step estimate"):
+        sim.step(state, control, dt=2 * dtc)
+    with pytest.raises(ValueError, match="critical time step estimate"):
+        sim.run(state, control, 10, dt=2 * dtc)
+    assert state.step == 0  # refused before anything ran
+
+
+def test_blow_up_stops_within_one_check_interval_naming_body_step_and_cause(device):
+    """dt far above the true limit (as if the estimate were wrong): the vibration of a bonded
+    pair grows without bound; the run stops at the first status check after it."""
+    model = bonded_pair(device)
+    interval = 200
+    sim = Simulator(model, check_interval=interval)
+    sim.dt = 5.0 * model.dt_critical  # bypasses validate_dt on purpose
+    state, control = model.state(), model.control()
+    with pytest.raises(InstabilityError, match=r"(lower|upper) block \(body [01]\).* at step \d+.*Likely causes: dt") as err:
+        sim.run(state, control, 20000)
+    bad = step_in_message(err.value)
+    assert state.step <= bad + interval  # stopped within one check interval of the event
+    assert state.step < 20000
+
+
+@pytest.mark.parametrize("kind, what", [("nan", "non-finite"), ("runaway", "displacement above")])
+def test_non_finite_or_runaway_body_is_named_with_its_step(device, kind, what):
+    b = ModelBuilder()
+    b.add_body(rect(0, 0, A, A), name="grain a")
+    b.add_body(rect(5 * A, 0, A, A), name="victim")
+    b.add_body(rect(10 * A, 0, A, A), name="grain c")
+    model, _, state, control = make(b, device)
+    sim = Simulator(model, dt_safety=0.5, check_interval=50)
+    sim.run(state, control, 100)
+    qd = state.body_qd.numpy().copy()
+    qd[1, 0] = np.nan if kind == "nan" else 10 * model.runaway_step / sim.dt
+    state.body_qd.assign(qd)
+    with pytest.raises(InstabilityError, match=rf"victim \(body 1\) showed (a|an) {what}.* at step 100\b"):
+        sim.run(state, control, 1000)
+    assert state.step == 150
+
+
+def test_last_checkpoint_survives_a_blow_up(device, tmp_path):
+    model = bonded_pair(device)
+    sim = Simulator(model, check_interval=50)
+    state, control = model.state(), model.control()
+    sim.run(state, control, 200)
+    path = save_checkpoint(checkpoint_path(tmp_path, state.step), model, state, control, {"note": "good"}, dt=sim.dt)
+    before = path.read_bytes()
+    q_good = state.body_q.numpy().copy()
+    bad = Simulator(model, check_interval=50)
+    bad.dt = 5.0 * model.dt_critical
+    with pytest.raises(InstabilityError):
+        bad.run(state, control, 5000)
+    assert path.read_bytes() == before
+    assert latest_checkpoint(tmp_path) == path
+    fresh = model.state()
+    extra = restore(model, fresh, model.control(), load_checkpoint(path))
+    assert extra == {"note": "good"} and fresh.step == 200
+    assert np.array_equal(fresh.body_q.numpy(), q_good)
+    sim.run(fresh, control, 1000)  # and the run goes on from it at a sound dt
+    assert np.isfinite(fresh.body_q.numpy()).all()
+
+
+# -- initial overlaps ------------------------------------------------------------------------------
+def _overlapping_pair(device, overlap, bonded=False):
+    b = ModelBuilder()
+    b.add_body(rect(0, 0, A, A), name="left grain")
+    b.add_body(rect(A - overlap, 0.2 * A, A, A), name="right grain")
+    b.add_body(rect(5 * A, 0, A, A), name="far grain")
+    law = ContactLaw(k_n=KN, k_t=KN)
+    if bonded:
+        b.add_bonds([(0, 1)])
+        law = ContactLaw(k_n=KN, k_t=KN, k_bond=KN, t_bond=STRONG, c_bond=STRONG, gap_ini=1.01 * overlap)
+    return b.finalize(law, device=device)
+
+
+@pytest.mark.parametrize("fraction", [0.02, 0.1, 0.25])
+def test_check_initial_overlaps_names_the_pair(device, fraction):
+    model = _overlapping_pair(device, fraction * A)
+    found = check_initial_overlaps(model)
+    assert [(a, b) for a, b, _ in found] == [("left grain", "right grain")]
+    assert found[0][2] == pytest.approx(-fraction * A, rel=1e-6)
+    assert check_initial_overlaps(_overlapping_pair(device, 0.002 * A)) == []  # below the 1 % tolerance
+    assert check_initial_overlaps(_overlapping_pair(device, 0.02 * A, bonded=True)) == []  # a bond's reference gap
+
+
+@pytest.mark.xfail(reason="check_initial_overlaps (gouge_warp/simulator.py) only sees narrowphase candidates, which "
+                          "drop any gap below -penetration_limit (30 % of the median size): a deeper overlap or a "
+                          "body inside another is not reported", strict=False)
+@pytest.mark.parametrize("case", ["deep", "contained"])
+def test_check_initial_overlaps_sees_deep_and_contained_bodies(device, case):
+    if case == "deep":
+        model = _overlapping_pair(device, 0.5 * A)
+        expected = ("left grain", "right grain")
+    else:
+        b = ModelBuilder()
+        b.add_body(rect(0, 0, A, A), name="host")
+        b.add_body(rect(0, 0, 0.3 * A, 0.3 * A), name="inside")
+        model = b.finalize(ContactLaw(k_n=KN, k_t=KN), device=device)
+        expected = ("host", "inside")
+    assert [(a, b) for a, b, _ in check_initial_overlaps(model)] == [expected]
+
+
+def test_deep_initial_overlap_stops_the_run_instead_of_exploding(device):
+    """An overlap between the run's overlap limit and the penetration limit: the first check
+    names it (one of the pair) rather than the bodies shooting apart."""
+    probe = _overlapping_pair(device, 0.01 * A)
+    overlap = 0.5 * (probe.overlap_limit + probe.penetration_limit)
+    model = _overlapping_pair(device, overlap)
+    sim = Simulator(model, check_interval=20)
+    state, control = model.state(), model.control()
+    with pytest.raises(InstabilityError, match=r"(left|right) grain \(body [01]\).*initial overlap"):
+        sim.run(state, control, 1000)
+    assert state.step <= 20
+
+
+def test_small_initial_overlap_is_pushed_out_without_exploding(device):
+    model = _overlapping_pair(device, 0.01 * A)
+    sim = Simulator(model, check_interval=50)
+    state, control = model.state(), model.control()
+    sim.step(state, control)
+    stored = elastic_energy(model, state)  # the spring energy of the overlap
+    assert stored > 0
+    sim.run(state, control, 3000)
+    assert kinetic_energy(model, state) + elastic_energy(model, state) <= 1.01 * stored
+    q = state.body_q.numpy()
+    assert q[1, 0] - q[0, 0] > A  # pushed apart
+
+
+# -- fast impacts --------------------------------------------------------------------------------
+def _tooth_wall():
+    prof = ToothProfile(tooth_height=A, tooth_spacing=4 * A, tooth_base_width=2 * A, tooth_tip_width=0.0)
+    return toothed_block(prof, x0=-4 * A, period_length=8 * A, base_y=0.0, facing="up", block_thickness=A,
+                         tooth_centre=0.0)
+
+
+IMPACTS = {
+    # name: (target polygon, projectile polygon); the target's top is at y = 0 (wall) or A (tooth tip at x = 0)
+    "face on wall": (rect(0, -A, 20 * A, 2 * A), rect(0, 0.5 * A + 1e-7, A, A)),
+    "corner on wall": (rect(0, -A, 20 * A, 2 * A), rect(0, math.sqrt(0.5) * A + 1e-7, A, A, math.pi / 4 + 0.1)),
+    "face on tooth tip": (_tooth_wall(), rect(0.2 * A, 1.5 * A + 1e-7, A, A)),
+    "corner on tooth tip": (_tooth_wall(), rect(0.05 * A, (1 + math.sqrt(0.5)) * A + 1e-7, A, A, math.pi / 4)),
+    "corner on tooth flank": (_tooth_wall(), rect(0.6 * A, (0.6 + math.sqrt(0.5)) * A + 1e-7, A, A, 0.3)),
+}
+
+
+def _impact(device, target, projectile, velocity, gamma, mu):
+    b = ModelBuilder()
+    b.add_body(projectile, velocity=velocity, name="projectile")
+    b.add_wall(target, name="target")
+    return make(b, device, gamma=gamma, mu_p=mu)
+
+
+@pytest.mark.parametrize("gamma, mu", [(0.0, 0.0), (0.3, 0.5)])
+@pytest.mark.parametrize("case", list(IMPACTS))
+def test_fast_impact_bounces_without_tunnelling_or_energy_gain(device, case, gamma, mu):
+    target, projectile = IMPACTS[case]
+    model, sim, state, control = _impact(device, target, projectile, (0.0, -100.0), gamma, mu)
+    y0 = state.body_q.numpy()[0, 1]
+    e0 = kinetic_energy(model, state)
+    sim.run(state, control, 2000)  # ~0.6 us: in, bounce, out
+    q, qd = state.body_q.numpy(), state.body_qd.numpy()
+    final = shapely.Polygon(model.body_vertices_world(q)[0])
+    assert final.intersection(shapely.Polygon(target)).area == 0.0  # it came back out ...
+    assert qd[0, 1] > 0 and q[0, 1] > y0  # ... on the side it came from
+    assert -float(state.min_gap.numpy()[0]) > 1e-8  # there was a real contact
+    e1 = kinetic_energy(model, state)
+    if gamma == 0.0 and mu == 0.0:
+        assert e1 == pytest.approx(e0, rel=2e-3)
+    else:
+        assert e1 < e0
+
+
+@pytest.mark.parametrize("case", ["face on wall", "corner on tooth tip"])
+def test_impact_too_fast_to_resolve_stops_instead_of_tunnelling(device, case):
+    target, projectile = IMPACTS[case]
+    model, sim, state, control = _impact(device, target, projectile, (0.0, -3000.0), 0.3, 0.5)
+    sim = Simulator(model, dt_safety=0.2, check_interval=20)
+    with pytest.raises(InstabilityError, match=r"(projectile|target) \(body [01]\).*(overlap exceeded|displacement)"):
+        sim.run(state, control, 2000)
+    assert state.step <= 40
+
+
+# -- slivers ---------------------------------------------------------------------------------------
+def _sliver_stack(device, thickness, with_sliver=True):
+    b = ModelBuilder()
+    b.add_body(rect(0, -A / 2, A, A), velocity=(0, 1.0), name="lower block")
+    if with_sliver:
+        b.add_body(rect(0.1 * A, thickness / 2, A, thickness), name="sliver")
+    b.add_body(rect(0.05 * A, thickness + A / 2 + 1e-9, A, A), velocity=(0, -1.0), name="upper block")
+    b.add_bonds([(0, 1), (1, 2)] if with_sliver else [(0, 1)])
+    law = ContactLaw(k_n=KN, k_t=KN, k_bond=KN, t_bond=STRONG, c_bond=STRONG, gamma=0.0, gap_ini=2e-9)
+    return b.finalize(law, device=device)
+
+
+def test_sliver_sets_the_time_step_and_runs_stable(device):
+    """A 1:200 sliver bonded between two blocks squeezed together: the estimate is the sliver's,
+    the run at that estimate is stable, and the blocks' own estimate is refused (and would blow up)."""
+    model = _sliver_stack(device, A / 200)
+    blocks_only = _sliver_stack(device, A / 200, with_sliver=False)
+    assert model.body_names[model.dt_critical_body] == "sliver"
+    assert model.dt_critical < 0.2 * blocks_only.dt_critical
+    sim = Simulator(model, check_interval=100)
+    state, control = model.state(), model.control()
+    e0 = kinetic_energy(model, state)
+    worst = 0.0
+    for _ in range(10):
+        sim.run(state, control, 1000)
+        worst = max(worst, total_energy(model, state) / e0)
+    assert worst < 1.05
+    too_coarse = 0.5 * blocks_only.dt_critical
+    with pytest.raises(ValueError, match=r"set by sliver"):
+        Simulator(model, dt=too_coarse)
+    sim.dt = too_coarse  # what ignoring the sliver would do
+    with pytest.raises(InstabilityError, match=r"sliver \(body 1\)"):
+        sim.run(model.state(), control, 5000)
+
+
+# -- breakage cascade ------------------------------------------------------------------------------
+def _colliding_discs(device, options=None, speed=50.0, strength=30e6):
+    """Two bonded Voronoi discs (36 subgrains each, clipped pieces at the rim) hitting head-on
+    at 2 x speed with bonds far too weak for it."""
+    d = 60e-6
+    s = brazilian_sample(disc_diameter=d, subgrain_size=10e-6, seed=1)
+    b = ModelBuilder()
+    for k, (dx, vx) in enumerate(((-0.55 * d, speed), (0.55 * d, -speed))):
+        first = len(b.bodies)
+        for i, p in enumerate(s.polygons):
+            b.add_body(p + [dx, 0.15 * d * k], velocity=(vx, 0.0), grain=k, name=f"disc {k} subgrain {i}")
+        b.add_bonds(s.bonds + first)
+    law = ContactLaw(k_n=5.6e15, k_t=5.6e15, k_bond=5.6e15, t_bond=strength, c_bond=strength, gamma=0.1, mu_p=0.5,
+                     gap_ini=4e-10)
+    model = b.finalize(law, device=device, options=options or ContactOptions())
+    return model, int(0.3 * d / speed / (0.5 * model.dt_critical))
+
+
+def test_breakage_cascade_and_free_fragments_stay_finite_logged_and_conservative(device):
+    model, steps = _colliding_discs(device)
+    sim = Simulator(model, check_interval=100)
+    state, control = model.state(), model.control()
+    p0 = momentum(model, state)
+    scale = float((model.body_mass_np * np.abs(state.body_qd.numpy()[:, 0])).sum())
+    e0 = kinetic_energy(model, state)
+    sim.run(state, control, steps)  # raises on any overflow or blow-up
+    assert int(state.status.numpy()[0]) == 0  # no flag left behind unreported
+    assert np.isfinite(state.body_q.numpy()).all() and np.isfinite(state.body_qd.numpy()).all()
+    intact = state.bond_intact.numpy()[: model.n_bonds].astype(bool)
+    events = state.breakage_events()
+    assert len(events["bond"]) == int((~intact).sum())  # every break is in the log, once
+    assert len(np.unique(events["bond"])) == len(events["bond"])
+    assert (~intact).mean() > 0.5  # a cascade, not a few cracks
+    a, b = model.bond_body_a_np[intact], model.bond_body_b_np[intact]
+    links = coo_matrix((np.ones(len(a)), (a, b)), shape=(model.n_bodies, model.n_bodies))
+    n_fragments, _ = connected_components(links, directed=False)
+    assert n_fragments >= 20
+    assert np.abs(momentum(model, state) - p0).max() < 1e-12 * scale
+    assert total_energy(model, state) < e0
+
+
+def test_overflow_during_a_cascade_is_reported(device):
+    model, steps = _colliding_discs(device, options=ContactOptions(slots_per_node=1))
+    sim = Simulator(model, check_interval=100)
+    state, control = model.state(), model.control()
+    with pytest.raises(BufferOverflowError, match=r"slots_per_node = 1; raise it to at least [2-9]"):
+        sim.run(state, control, steps)
+
+
+# -- periodic seam at speed ------------------------------------------------------------------------
+def _seam_run(device, drift, steps=4000, n=5):
+    """n x n hexagons imploding in y inside a periodic strip, all drifting at ``drift`` in x."""
+    period = n * 2.2 * A
+    b = random_packing(n, A, seed=4, jitter=0.1, speed=2.0, periodic_x=(0.0, period))
+    yc = np.mean([s.vertices[:, 1].mean() for s in b.bodies])
+    for s in b.bodies:
+        cy = s.vertices[:, 1].mean()
+        s.velocity = (s.velocity[0] + drift, s.velocity[1] - 5e5 * (cy - yc), s.velocity[2])
+    b.set_domain(0.0, -2 * A, period, period + 2 * A)
+    model, sim, state, control = make(b, device, gamma=0.0, mu_p=0.3)
+    p0 = momentum(model, state)
+    x_prev = state.body_q.numpy()[:, 0].copy()
+    wraps = np.zeros(model.n_bodies, dtype=int)
+    seam_pairs = set()
+    node_body = np.repeat(model.node_body_np, model.slots)
+    for _ in range(steps // 50):
+        sim.run(state, control, 50)
+        x = state.body_q.numpy()[:, 0].copy()
+        wraps += (x - x_prev) < -0.5 * period
+        x_prev = x
+        part = state.slot_partner.numpy()
+        on = np.flatnonzero(state.slot_lc.numpy() > 0)
+        seam_pairs |= {(int(node_body[i]), int(part[i])) for i in on if abs(x[node_body[i]] - x[part[i]]) > 0.5 * period}
+    q, qd = state.body_q.numpy().copy(), state.body_qd.numpy().copy()
+    return dict(q=q, qd=qd, t=steps * sim.dt, period=period, wraps=wraps, seam_pairs=seam_pairs,
+                dp=np.abs(momentum(model, state) - p0).max() / np.abs(p0).max())
+
+
+def test_periodic_seam_crossed_at_high_speed_by_many_bodies(device):
+    """25 hexagons colliding while the whole packing drifts at 400 m/s (each crosses the seam
+    about three times): the motion relative to the drift is the motion of the packing at rest."""
+    rest = _seam_run(device, 0.0)
+    fast = _seam_run(device, 400.0)
+    assert fast["wraps"].min() >= 2
+    assert len(fast["seam_pairs"]) >= 1  # contacts straddled the seam while it moved
+    period = fast["period"]
+    assert (fast["q"][:, 0] >= 0.0).all() and (fast["q"][:, 0] < period).all()
+    d = fast["q"][:, :2] - rest["q"][:, :2]
+    d[:, 0] -= 400.0 * fast["t"]
+    d[:, 0] -= period * np.round(d[:, 0] / period)
+    assert np.abs(d).max() < 1e-8 * A
+    assert np.abs(fast["q"][:, 2] - rest["q"][:, 2]).max() < 1e-8
+    assert np.allclose(fast["qd"][:, 0] - 400.0, rest["qd"][:, 0], atol=1e-6)
+    assert fast["dp"] < 1e-12
+
+
+# -- energy: what the engine does not conserve yet --------------------------------------------------
+def _tilted_block_force(device, neighbour_gap_over_detection):
+    """Net contact force on a block whose bottom-left corner is 10 nm into a floor while its
+    bottom-right corner hovers at the given fraction of the detection distance."""
+    pen = 10e-9
+    probe = ModelBuilder()
+    probe.add_wall(rect(0, -A / 2, 6 * A, A), name="floor")
+    probe.add_body(rect(0, A / 2, A, A), name="block")
+    detection = probe.finalize(ContactLaw(k_n=KN, k_t=KN, gamma=0.0, mu_p=0.0), device=device).detection
+    th = math.asin((neighbour_gap_over_detection * detection + pen) / A)
+    corner = np.array([[0, 0], [A, 0], [A, A], [0, A]])
+    c, s = math.cos(th), math.sin(th)
+    b = ModelBuilder()
+    b.add_wall(rect(0, -A / 2, 6 * A, A), name="floor")
+    b.add_body(corner @ np.array([[c, s], [-s, c]]) + [-A / 2, -pen], name="block")
+    model, sim, state, control = make(b, device, gamma=0.0, mu_p=0.0)
+    sim.step(state, control)
+    return float(state.body_f_last.numpy()[1, 1])
+
+
+@pytest.mark.xfail(reason="kernels/contact_law.py contact length: a node keeps only half of a segment when the "
+                          "node at its other end has a candidate on the same partner, even at a positive gap "
+                          "(no contact), so the force of a penetrating corner doubles when its neighbour leaves "
+                          "the detection distance: energy is injected (+2.7 % in one event, +32 % over 1e6 steps "
+                          "in an undamped box)", strict=False)
+def test_corner_force_is_continuous_when_the_neighbour_node_leaves_detection(device):
+    inside = _tilted_block_force(device, 0.99)
+    outside = _tilted_block_force(device, 1.01)
+    assert inside > 0
+    assert outside == pytest.approx(inside, rel=0.05)  # 2e-9 rad of tilt apart
+
+
+def _vibrating_grain(device, gamma=0.0, mu=0.0, spin=0.0, noise=0.5, seed=0):
+    """A bonded Voronoi disc (36 subgrains) in free flight with random subgrain velocities."""
+    rng = np.random.default_rng(seed)
+    s = brazilian_sample(disc_diameter=60e-6, subgrain_size=10e-6, seed=1)
+    centre = np.mean(np.concatenate(s.polygons), axis=0)
+    b = ModelBuilder()
+    for p in s.polygons:
+        r = p.mean(axis=0) - centre
+        v = np.array([3.0, -2.0]) + spin * np.array([-r[1], r[0]]) + rng.normal(0, noise, 2)
+        b.add_body(p, velocity=v, angular_velocity=spin)
+    b.add_bonds(s.bonds)
+    law = ContactLaw(k_n=KN, k_t=KN, k_bond=KN, t_bond=STRONG, c_bond=STRONG, gamma=gamma, mu_p=mu, gap_ini=4e-10)
+    return b.finalize(law, device=device)
+
+
+@pytest.mark.xfail(reason="an intact, undamped bonded Voronoi grain gains energy (x4 in 8000 steps at dt_safety "
+                          "0.5, still +24 % in 80000 steps at 0.1, less with a softer k_t): the bonded branch of "
+                          "kernels/contact_law.py / narrowphase.py is not conservative; bonded node contacts at "
+                          "shared vertices switch between the two partner edges that meet there", strict=False)
+def test_undamped_bonded_grain_keeps_its_energy(device):
+    model = _vibrating_grain(device)
+    sim = Simulator(model, check_interval=100)
+    state, control = model.state(), model.control()
+    e0 = kinetic_energy(model, state)
+    sim.run(state, control, 8000)
+    assert total_energy(model, state) < 1.05 * e0
+
+
+# -- run folders ------------------------------------------------------------------------------------
+class TinyScene(Scene):
+    """A page-long scene for the run-folder tests: nine hexagons in a box, a few records.
+
+    fail_after: a blow-up (a NaN velocity) is injected before chunk number fail_after (0: the
+    first chunk; -1: never). bad_geometry: one body is given a clockwise outline.
+    """
+
+    name = "tiny-test"
+    scene_params = [
+        Param("records", 6, "-", 1, 1000, "records to write", kind=int, low_open=False),
+        Param("steps_per_record", 20, "steps", 1, None, "steps between records", kind=int, low_open=False),
+        Param("fail_after", -1, "records", -1, None, "inject a blow-up before this chunk (-1: never)", kind=int,
+              low_open=False),
+        Param("bad_geometry", False, kind=bool, doc="give one body a clockwise outline"),
+    ]
+    common_overrides = dict(k_n=KN, k_t=KN, checkpoint_every_s=1e-9, snapshot_every=0, check_interval=10)
+    series_columns = {"time": "s", "kinetic_energy": "J/m"}
+
+    def build(self) -> None:
+        c = self.config
+        b = random_packing(3, A, seed=2, speed=1.0, box=True)
+        if c["bad_geometry"]:
+            b.add_body(rect(0, 10 * A, A, A)[::-1], name="inverted grain")
+        law = ContactLaw(k_n=c["k_n"], k_t=c["k_t"], mu_p=c["mu_p"], gamma=c["gamma"])
+        self.model = b.finalize(law, device=self.device)
+        self.sim = Simulator(self.model, dt_safety=c["dt_safety"], check_interval=c["check_interval"])
+        self.state, self.control = self.model.state(), self.model.control()
+        self.chunks = 0
+
+    def next_chunk(self) -> int:
+        if self.chunks == self.config["fail_after"]:
+            qd = self.state.body_qd.numpy().copy()
+            qd[4, 0] = np.nan
+            self.state.body_qd.assign(qd)
+        self.chunks += 1
+        return self.config["steps_per_record"]
+
+    def record(self) -> dict:
+        return dict(time=self.state.time, kinetic_energy=kinetic_energy(self.model, self.state))
+
+    def done(self) -> bool:
+        return self.chunks >= self.config["records"]
+
+    def summary(self, series) -> dict:
+        return dict(records=len(series.rows))
+
+
+def _tiny(device, **overrides):
+    return TinyScene(TinyScene.configure(None, None, dict(device=device) | overrides))
+
+
+def test_tiny_scene_runs_to_the_end(device, tmp_path):
+    out = tmp_path / "run"
+    summary = _tiny(device).run(out, progress=False)
+    assert summary["records"] == 6
+    assert (out / "summary.json").exists() and (out / "run.log").exists()
+
+
+def test_build_failure_leaves_no_run_folder(device, tmp_path):
+    out = tmp_path / "run"
+    with pytest.raises(ValueError, match="inverted grain: vertices are clockwise"):
+        _tiny(device, bad_geometry=True).run(out, progress=False)
+    assert not out.exists()
+
+
+def test_failure_in_the_first_chunk_leaves_no_run_folder(device, tmp_path):
+    out = tmp_path / "run"
+    with pytest.raises(InstabilityError, match="non-finite"):
+        _tiny(device, fail_after=0).run(out, progress=False)
+    assert not out.exists()
+
+
+@pytest.mark.xfail(reason="scenarios/base.py Scene.run removes the folder after a first-chunk failure only if it "
+                          "created it: a folder that existed (empty) keeps config.json, run.log, series.csv, run.h5",
+                   strict=False)
+def test_failure_in_the_first_chunk_leaves_an_existing_folder_as_it_was(device, tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    with pytest.raises(InstabilityError):
+        _tiny(device, fail_after=0).run(out, progress=False)
+    assert sorted(p.name for p in out.iterdir()) == []
+
+
+def test_failure_mid_run_keeps_log_series_and_last_good_checkpoint(device, tmp_path):
+    out = tmp_path / "run"
+    with pytest.raises(InstabilityError, match=r"\(body 4\) showed a non-finite"):
+        _tiny(device, fail_after=3).run(out, progress=False)
+    log = (out / "run.log").read_text()
+    assert "run failed" in log and "InstabilityError" in log
+    rows = (out / "series.csv").read_text().strip().splitlines()
+    assert len(rows) == 1 + 3  # the header and the three records before the blow-up
+    assert not (out / "summary.json").exists()
+    ckpt = latest_checkpoint(out)
+    assert ckpt is not None
+    saved = load_checkpoint(ckpt)
+    assert 0 < saved["step"] <= 3 * 20
+    assert np.isfinite(saved["state"]["body_q"]).all() and np.isfinite(saved["state"]["body_qd"]).all()
+
+
+# -- the long run (slow: pytest -m slow) --------------------------------------------------------------
+LONG = 1_000_000
+
+
+def _angular_momentum(model, state):
+    q, qd = state.body_q.numpy(), state.body_qd.numpy()
+    dyn = model.body_kinematic_np == 0
+    m, inertia = model.body_mass_np[dyn], model.body_inertia_np[dyn]
+    return float((m * (q[dyn, 0] * qd[dyn, 1] - q[dyn, 1] * qd[dyn, 0])).sum() + (inertia * qd[dyn, 2]).sum())
+
+
+@pytest.mark.slow
+def test_long_run_spinning_bonded_grain_keeps_momentum_and_energy(device):
+    """1e6 steps of a bonded Voronoi grain flying and spinning freely (default damping): its
+    internal vibration dies out, then nothing changes. Momentum must not drift, energy never grow."""
+    model = _vibrating_grain(device, gamma=0.3, mu=0.5, spin=2e4, noise=0.5)
+    sim = Simulator(model, check_interval=1000)
+    state, control = model.state(), model.control()
+    p0, l0 = momentum(model, state), _angular_momentum(model, state)
+    scale = float((model.body_mass_np * np.hypot(*state.body_qd.numpy()[:, :2].T)).sum())
+    e_prev = e0 = kinetic_energy(model, state)
+    growth = 0.0
+    for _ in range(LONG // 10_000):
+        sim.run(state, control, 10_000)
+        e = total_energy(model, state)
+        growth = max(growth, e / e_prev - 1.0)
+        e_prev = e
+    drift = np.abs(momentum(model, state) - p0).max() / scale
+    print(f"\nlong run, {LONG} steps of {model.n_bodies} bonded subgrains: momentum drift {drift:.2e} (relative), "
+          f"E_end/E0 {e / e0:.6f}, largest rise between samples {growth:.2e}, "
+          f"angular momentum change {(_angular_momentum(model, state) - l0) / abs(l0):.2e} (relative)")
+    assert drift < 1e-12
+    assert growth < 1e-6
+    assert e < e0
+    assert state.bond_intact.numpy()[: model.n_bonds].all()
+
+
+def _frictionless_box(device):
+    b = random_packing(3, A, seed=2, speed=2.0, box=True)
+    return b.finalize(ContactLaw(k_n=KN, k_t=KN, gamma=0.0, mu_p=0.0), device=device)
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(reason="undamped runs gain energy: free contacts through the contact-length jump (see "
+                          "test_corner_force_is_continuous_when_the_neighbour_node_leaves_detection), bonded grains "
+                          "through the bonded branch (see test_undamped_bonded_grain_keeps_its_energy)", strict=False)
+@pytest.mark.parametrize("scene", ["frictionless box", "undamped bonded grain"])
+def test_long_run_without_damping_does_not_gain_energy(device, scene):
+    model = _frictionless_box(device) if scene == "frictionless box" else _vibrating_grain(device, spin=2e4)
+    sim = Simulator(model, check_interval=1000)
+    state, control = model.state(), model.control()
+    e0 = kinetic_energy(model, state)
+    worst = 0.0
+    for _ in range(LONG // 10_000):
+        sim.run(state, control, 10_000)
+        worst = max(worst, total_energy(model, state) / e0)
+    print(f"\nlong run, {LONG} steps, {scene}: largest E/E0 {worst:.4f}")
+    assert worst < 1.02
