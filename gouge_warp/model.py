@@ -12,7 +12,7 @@ Units: SI throughout (m, kg per metre of depth, s, N per metre of depth, Pa).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import warp as wp

@@ -119,6 +119,39 @@ class Scene:
         self.device = resolve_device(config["device"])
         self.log = logging.getLogger(f"gouge_warp.{self.name}")
 
+    # -- shared by the builds -------------------------------------------------------------------
+    def finalize(self, builder, overlap_fraction: float = 0.2) -> None:
+        """Finalize the scene's bodies into the Model (law and contact options from the config),
+        refuse initial overlaps, and create the simulator, state, control and damage counter."""
+        from gouge_warp.damage import DamageCounter
+        from gouge_warp.laws import ContactLaw
+        from gouge_warp.model import ContactOptions
+        from gouge_warp.simulator import Simulator, check_initial_overlaps
+
+        c = self.config
+        self.law = ContactLaw(**c.law_dict())
+        opts = ContactOptions(node_spacing=c["node_spacing"], skin=c["skin"], overlap_fraction=overlap_fraction)
+        self.model = builder.finalize(self.law, device=self.device, precision=c["precision"], options=opts)
+        overlaps = check_initial_overlaps(self.model)
+        if overlaps:
+            a, b, g = overlaps[0]
+            raise ValueError(f"initial overlap of {-g:.3g} m between {a} and {b} ({len(overlaps)} overlapping pairs): "
+                             f"the sample is not a valid starting packing")
+        self.sim = Simulator(self.model, dt_safety=c["dt_safety"], check_interval=c["check_interval"])
+        self.state, self.control = self.model.state(), self.model.control()
+        self.damage = DamageCounter(self.model)
+
+    def broken_bonds(self) -> int:
+        return int(self.model.n_bonds - self.state.bond_intact.numpy()[: self.model.n_bonds].sum())
+
+    def kinetic_energy(self) -> float:
+        """Kinetic energy of the free bodies, J/m."""
+        m = self.model
+        qd = self.state.body_qd.numpy()
+        dyn = m.body_kinematic_np == 0
+        return 0.5 * float((m.body_mass_np[dyn] * (qd[dyn, 0] ** 2 + qd[dyn, 1] ** 2)).sum()
+                           + (m.body_inertia_np[dyn] * qd[dyn, 2] ** 2).sum())
+
     # -- to implement -------------------------------------------------------------------------
     def build(self) -> None:  # pragma: no cover - abstract
         raise NotImplementedError

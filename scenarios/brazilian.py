@@ -19,10 +19,7 @@ import numpy as np
 
 from gouge_warp.analysis import young_modulus_hondros
 from gouge_warp.config import Param
-from gouge_warp.damage import DamageCounter
-from gouge_warp.laws import ContactLaw
-from gouge_warp.model import ContactOptions, ModelBuilder
-from gouge_warp.simulator import Simulator, check_initial_overlaps
+from gouge_warp.model import ModelBuilder
 
 from .base import Scene, SeriesWriter
 
@@ -32,7 +29,7 @@ class BrazilianScene(Scene):
     scene_params = [
         Param("disc_diameter", 200e-6, "m", 0, None, "disc diameter D"),
         Param("subgrain_size", 10e-6, "m", 0, None, "mean subgrain diameter d"),
-        Param("platen_velocity", 0.25, "m/s", 0, 100, "velocity of each platen toward the centre (V1)"),
+        Param("platen_velocity", 1.0, "m/s", 0, 100, "velocity of each platen toward the centre (V1)"),
         Param("confinement_stress", 0.0, "Pa", 0, None, "lateral confining stress (0: none)", low_open=False),
         Param("max_strain", 0.05, "-", 0, 0.5, "stop at this axial strain"),
         Param("failure_drop", 0.3, "-", 0, 1, "failure: the stress falls by this fraction below its running peak"),
@@ -88,26 +85,17 @@ class BrazilianScene(Scene):
                 b.add_wall(_box(x_r, y_c - h / 2, x_r + t, y_c + h / 2), motion="servo", name="right wall"),
             ]
         b.set_domain(x_mid - 0.8 * D, y_bot - 0.4 * D, x_mid + 0.8 * D, y_top + 0.4 * D)
-        law = ContactLaw(**c.law_dict())
         # The platens load the disc through its pole vertices: after failure one subgrain corner
         # can carry the whole platen force, with overlaps near 30 % of a subgrain.
-        opts = ContactOptions(node_spacing=c["node_spacing"], skin=c["skin"], overlap_fraction=0.4)
-        self.model = b.finalize(law, device=self.device, precision=c["precision"], options=opts)
-        overlaps = check_initial_overlaps(self.model)
-        if overlaps:
-            a, bname, g = overlaps[0]
-            raise ValueError(f"initial overlap of {g:.3g} m between {a} and {bname} ({len(overlaps)} pairs)")
-        self.sim = Simulator(self.model, dt_safety=c["dt_safety"], check_interval=c["check_interval"])
-        self.state, self.control = self.model.state(), self.model.control()
+        self.finalize(b, overlap_fraction=0.4)
         if self.lateral:
             # servo mass from the disc's stiffness: the lateral wall's own period under the
             # contact stiffness of the disc's side stays 20x the critical step
-            k_side = 2 * law.k_n * c["subgrain_size"]
+            k_side = 2 * self.law.k_n * c["subgrain_size"]
             mass = k_side * (20 * self.sim.dt) ** 2
             force = c["confinement_stress"] * D
             self.control.set_servo(self.lateral[0], force_x=force, mass=mass, damping=2 * math.sqrt(mass * k_side))
             self.control.set_servo(self.lateral[1], force_x=-force, mass=mass, damping=2 * math.sqrt(mass * k_side))
-        self.damage = DamageCounter(self.model)
         self.D = D
         self.gap0 = self._platen_gap()
         self.peak = 0.0
@@ -141,7 +129,7 @@ class BrazilianScene(Scene):
         ft, fb = float(f[self.top, 1]), -float(f[self.bottom, 1])  # compressive reactions (N/m)
         self.strain = (self.gap0 - self._platen_gap()) / self.D
         self.sigma = 0.5 * (ft + fb) / self.D
-        broken = int(self.model.n_bonds - self.state.bond_intact.numpy()[: self.model.n_bonds].sum())
+        broken = self.broken_bonds()
         if broken and math.isnan(self.first_break_strain):
             self.first_break_strain = self.strain
         if not self.failed:
@@ -155,10 +143,7 @@ class BrazilianScene(Scene):
         if self.lateral:
             lateral = -float(f[self.lateral[0], 0]) / self.D
         self.widths.append((self.sigma, self._contact_width()))
-        qd = self.state.body_qd.numpy()
-        dyn = self.model.body_kinematic_np == 0
-        ke = 0.5 * float((self.model.body_mass_np[dyn] * (qd[dyn, 0] ** 2 + qd[dyn, 1] ** 2)).sum()
-                         + (self.model.body_inertia_np[dyn] * qd[dyn, 2] ** 2).sum())
+        ke = self.kinetic_energy()
         return dict(time=self.steps * self.sim.dt, axial_strain=self.strain, sigma_eq=self.sigma, force_top=ft,
                     force_bottom=fb, damage=self.damage.sample(self.state), broken_bonds=broken,
                     lateral_stress=lateral, kinetic_energy=ke)

@@ -10,16 +10,12 @@ The run stops at ``max_strain``. Damage maps are drawn at ``map_strains``.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
 
 from gouge_warp.config import Param
-from gouge_warp.damage import DamageCounter
-from gouge_warp.laws import ContactLaw
-from gouge_warp.model import ContactOptions, ModelBuilder
-from gouge_warp.simulator import Simulator, check_initial_overlaps
+from gouge_warp.model import ModelBuilder
 
 from .base import Scene, SeriesWriter
 
@@ -73,16 +69,7 @@ class OedometerScene(Scene):
         self.top = b.add_wall(_box(0.0, L, L, L + t), motion="velocity", velocity=(0.0, -c["wall_velocity"]),
                               name="top wall")
         b.set_domain(-t, -t, L + t, L + t)
-        law = ContactLaw(**c.law_dict())
-        self.model = b.finalize(law, device=self.device, precision=c["precision"],
-                                options=ContactOptions(node_spacing=c["node_spacing"], skin=c["skin"]))
-        overlaps = check_initial_overlaps(self.model)
-        if overlaps:
-            a, bn, g = overlaps[0]
-            raise ValueError(f"initial overlap of {g:.3g} m between {a} and {bn} ({len(overlaps)} pairs)")
-        self.sim = Simulator(self.model, dt_safety=c["dt_safety"], check_interval=c["check_interval"])
-        self.state, self.control = self.model.state(), self.model.control()
-        self.damage = DamageCounter(self.model)
+        self.finalize(b)
         self.L = L
         self.h0 = None  # zero-load height, m
         self.strain = 0.0
@@ -109,10 +96,8 @@ class OedometerScene(Scene):
         self.strain = 0.0 if self.h0 is None else (self.h0 - h) / self.h0
         while self.map_strains and self.strain >= self.map_strains[0]:
             self._damage_map(self.map_strains.pop(0))
-        broken = int(self.model.n_bonds - self.state.bond_intact.numpy()[: self.model.n_bonds].sum())
-        qd = self.state.body_qd.numpy()
-        dyn = self.model.body_kinematic_np == 0
-        ke = 0.5 * float((self.model.body_mass_np[dyn] * (qd[dyn, 0] ** 2 + qd[dyn, 1] ** 2)).sum())
+        broken = self.broken_bonds()
+        ke = self.kinetic_energy()
         return dict(time=self.steps * self.sim.dt, wall_height=h, vertical_strain=self.strain,
                     vertical_stress=self.stress, damage=self.damage.sample(self.state), broken_bonds=broken,
                     kinetic_energy=ke)

@@ -30,10 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from gouge_warp.config import Param
-from gouge_warp.damage import DamageCounter
-from gouge_warp.laws import ContactLaw
-from gouge_warp.model import ContactOptions, ModelBuilder
-from gouge_warp.simulator import Simulator, check_initial_overlaps
+from gouge_warp.model import ModelBuilder
 
 from .base import Scene, SeriesWriter
 
@@ -119,22 +116,13 @@ class ShearScene(Scene):
         y0, y1 = s.domain["y0"], s.domain["y1"]
         t = c["block_thickness"]
         b.set_domain(0.0, y0 - t, L, y1 + t)
-        law = ContactLaw(**c.law_dict())
-        self.model = b.finalize(law, device=self.device, precision=c["precision"],
-                                options=ContactOptions(node_spacing=c["node_spacing"], skin=c["skin"]))
-        overlaps = check_initial_overlaps(self.model)
-        if overlaps:
-            a, bn, g = overlaps[0]
-            raise ValueError(f"initial overlap of {g:.3g} m between {a} and {bn} ({len(overlaps)} pairs)")
-        self.sim = Simulator(self.model, dt_safety=c["dt_safety"], check_interval=c["check_interval"])
-        self.state, self.control = self.model.state(), self.model.control()
+        self.finalize(b)
         self.L = L
-        k_face = 2.0 * law.k_n * L
+        k_face = 2.0 * self.law.k_n * L
         tau = c["servo_steps"] * self.sim.dt / (2 * math.pi)
         self.servo_mass = k_face * tau * tau
         self.servo_c = c["servo_damping"] * 2.0 * math.sqrt(self.servo_mass * k_face)
         self.control.set_wall_velocity(self.top, 0.0, -c["approach_velocity"], 0.0)
-        self.damage = DamageCounter(self.model)
         self.base_gap = float(self.model.q0_np[self.top, 1] - self.model.q0_np[self.bottom, 1])
         self.h_initial = s.info.get("layer", {}).get("layer_thickness", c["layer_thickness"])
         self.phase = "approach"
@@ -192,7 +180,7 @@ class ShearScene(Scene):
                    damage=self.damage.sample(self.state),
                    damage_relative=self.damage.sample(self.state, relative=True) if self.h_shear else 0.0,
                    inertial_number=float("nan"),
-                   broken_bonds=int(self.model.n_bonds - self.state.bond_intact.numpy()[: self.model.n_bonds].sum()))
+                   broken_bonds=self.broken_bonds())
         if self.phase == "shear":
             self.errors.append(err)
             if self.sigma > 0:
@@ -302,7 +290,7 @@ class ShearScene(Scene):
         return out
 
     def plots(self, run_dir: Path, series: SeriesWriter) -> None:
-        from gouge_warp.io.plots import plot_bodies, plot_curves
+        from gouge_warp.io.plots import plot_curves
 
         sh = series.array("phase") == self.PHASES.index("shear")
         d = series.array("shear_displacement")[sh] * 1e3
