@@ -6,7 +6,7 @@ set -u
 export PYTHONUNBUFFERED=1 MPLBACKEND=Agg
 OUT=${OUT:-/tmp/out}
 mkdir -p "$OUT"
-budget=${1:-540}
+budget=${1:-300}
 start=$(date +%s)
 left() { echo $(( budget - ($(date +%s) - start) )); }
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$OUT/gpu.txt" 2>&1
@@ -16,7 +16,7 @@ python3 -c "import gouge_warp.kernels, warp as wp; wp.init(); print(wp.get_cuda_
 GOUGE_WARP_TEST_DEVICES=cuda:0 timeout $(( $(left) / 3 )) python3 -m pytest -q -p no:cacheprovider -k "cuda" \
   tests/test_engine.py tests/test_contact_analytics.py tests/test_bonds.py > "$OUT/tests.log" 2>&1
 echo "tests rc=$?" >> "$OUT/tests.log"
-timeout $(( $(left) * 2 / 3 )) python3 benchmarks/throughput.py --device cuda --n 1000 4000 16000 64000 256000 \
+timeout $(( $(left) * 2 / 3 )) python3 benchmarks/throughput.py --device cuda --n 1000 16000 64000 256000 --periodic no \
   --steps 2000 > "$OUT/throughput.log" 2>&1
 echo "throughput rc=$?" >> "$OUT/throughput.log"
 cp benchmarks/results/throughput.json "$OUT/throughput.json" 2>/dev/null
