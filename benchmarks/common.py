@@ -37,9 +37,11 @@ def append_records(name: str, records: list[dict]) -> Path:
 
 
 def base_record(benchmark: str, device_desc: str) -> dict:
+    # the load average tells whether other jobs shared the machine's cores during the run
     return dict(benchmark=benchmark, device=device_desc, commit=git_commit(),
                 date=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-                command=" ".join([Path(sys.argv[0]).name] + sys.argv[1:]))
+                command=" ".join(["python benchmarks/" + Path(sys.argv[0]).name] + sys.argv[1:]),
+                load_average_1min=os.getloadavg()[0], cpu_count=os.cpu_count())
 
 
 def hexagon_packing(builder_cls, n: int, r: float, seed: int = 0, periodic: bool = False, wall_speed: float = 0.0,

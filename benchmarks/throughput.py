@@ -54,6 +54,7 @@ def main(argv=None) -> int:
     p.add_argument("--precision", nargs="+", default=["float64", "float32"], choices=["float64", "float32"])
     p.add_argument("--periodic", choices=["no", "yes", "both"], default="both")
     p.add_argument("--lammps", action="store_true", help="also run LAMMPS body/rounded/polygon (CPU, same N)")
+    p.add_argument("--lammps-repeats", type=int, default=1, help="timed LAMMPS repeats (median)")
     p.add_argument("--no-save", action="store_true")
     a = p.parse_args(argv)
     device = resolve_device(a.device)
@@ -76,7 +77,7 @@ def main(argv=None) -> int:
                 continue
             ours = next(r for r in records if r["n_subgrains"] == n and r["precision"] == "float64"
                         and not r["periodic"])
-            lmp = run_lammps(n, a.steps)
+            lmp = run_lammps(n, a.steps, repeats=a.lammps_repeats)
             rec = dict(ours) | {k: v for k, v in lmp.items() if k.startswith("lammps")}
             rec["benchmark"] = "throughput_vs_lammps"
             rec["ratio_vs_lammps"] = ours["subgrain_steps_per_s"] / lmp["lammps_body_steps_per_s"]
