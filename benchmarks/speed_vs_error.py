@@ -33,18 +33,18 @@ from gouge_warp.device import device_description, resolve_device  # noqa: E402
 def variants(scene: str) -> tuple[dict, list[tuple[str, str, dict]]]:
     """(reference overrides, [(name, axis, overrides)]) relative to the preset."""
     if scene == "brazilian":
-        ref = dict(dt_safety=0.25, platen_velocity=0.05, precision="float64")
+        ref = dict(dt_safety=0.25, platen_velocity=0.1, precision="float64")
         fast = [
             ("default", "none", dict()),
-            ("dt_safety=0.5", "dt_safety", dict(dt_safety=0.5, platen_velocity=0.05)),
-            ("dt_safety=1.0", "dt_safety", dict(dt_safety=1.0, platen_velocity=0.05)),
-            ("float32", "precision", dict(precision="float32", dt_safety=0.25, platen_velocity=0.05)),
-            ("V1=0.1", "loading_rate", dict(platen_velocity=0.1, dt_safety=0.25)),
+            ("dt_safety=0.5", "dt_safety", dict(dt_safety=0.5, platen_velocity=0.1)),
+            ("dt_safety=0.7", "dt_safety", dict(dt_safety=0.7, platen_velocity=0.1)),
+            ("dt_safety=1.0", "dt_safety", dict(dt_safety=1.0, platen_velocity=0.1)),
+            ("float32", "precision", dict(precision="float32", dt_safety=0.25, platen_velocity=0.1)),
             ("V1=0.25", "loading_rate", dict(platen_velocity=0.25, dt_safety=0.25)),
             ("V1=1.0", "loading_rate", dict(platen_velocity=1.0, dt_safety=0.25)),
-            ("skin x3", "skin", dict(skin_factor=3.0, dt_safety=0.25, platen_velocity=0.05)),
-            ("skin x0.3", "skin", dict(skin_factor=0.3, dt_safety=0.25, platen_velocity=0.05)),
-            ("d x2", "resolution", dict(subgrain_factor=2.0, dt_safety=0.25, platen_velocity=0.05)),
+            ("skin x3", "skin", dict(skin_factor=3.0, dt_safety=0.25, platen_velocity=0.1)),
+            ("skin x0.3", "skin", dict(skin_factor=0.3, dt_safety=0.25, platen_velocity=0.1)),
+            ("d x2", "resolution", dict(subgrain_factor=2.0, dt_safety=0.25, platen_velocity=0.1)),
         ]
         return ref, fast
     if scene == "shear":
@@ -86,8 +86,11 @@ def series(run: Path) -> dict[str, np.ndarray]:
     return {n: np.asarray(data[n], float) for n in data.dtype.names}
 
 
-def rel(a: float, b: float) -> float:
-    return float(abs(a - b) / abs(b)) if b else float("nan")
+def rel(a, b) -> float:
+    """|a - b| / |b|; NaN when either is missing (a summary stores NaN as null)."""
+    if a is None or b is None or not b:
+        return float("nan")
+    return float(abs(a - b) / abs(b))
 
 
 def brazilian_errors(ref_sum, ref_run, s, run) -> dict:

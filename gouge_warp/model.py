@@ -391,13 +391,19 @@ class Model:
         m.cell_size, m.nx, m.ny = float(h), int(nx), int(ny)
         m.n_cells = m.nx * m.ny
 
-        # critical time step: each body sees at most twice its perimeter of contact (two passes)
+        # Critical time step. Each body sees at most twice its perimeter of contact (two passes):
+        # K = 2 k_max P, omega = max(sqrt(K / m), sqrt(K R^2 / I)). Symplectic Euler with viscous
+        # damping is stable for omega dt < 2 (sqrt(1 + zeta^2) - zeta); the per-contact damping of
+        # N parallel node contacts adds up to zeta <= gamma sqrt(N), N = 2 x the body's nodes. A
+        # further 0.85 is the margin measured on a bonded disc (bonds broke spontaneously at
+        # 1.15 x this estimate, never below it).
         k_tot = 2.0 * law.k_max * perimeter
         dyn = kin == 0
         if m.n_dynamic:
-            dt_t = np.sqrt(mass[dyn] / k_tot[dyn])
-            dt_r = np.sqrt(inertia[dyn] / (k_tot[dyn] * radius[dyn] ** 2))
-            per_body = np.minimum(dt_t, dt_r)
+            omega = np.maximum(np.sqrt(k_tot[dyn] / mass[dyn]), np.sqrt(k_tot[dyn] * radius[dyn] ** 2 / inertia[dyn]))
+            n_nodes_body = np.diff(m.body_node_start_np)[dyn]
+            zeta = law.gamma * np.sqrt(2.0 * n_nodes_body)
+            per_body = 0.85 * 2.0 * (np.sqrt(1.0 + zeta**2) - zeta) / omega
             j = int(np.argmin(per_body))
             m.dt_critical = float(per_body[j])
             m.dt_critical_body = int(np.flatnonzero(dyn)[j])

@@ -110,7 +110,7 @@ class Simulator:
     use_graph: capture the step in a CUDA graph on CUDA devices (ignored on the CPU).
     """
 
-    def __init__(self, model, dt: float | None = None, dt_safety: float = 0.5, check_interval: int = 200,
+    def __init__(self, model, dt: float | None = None, dt_safety: float = 0.7, check_interval: int = 200,
                  use_graph: bool = True):
         if not (isinstance(dt_safety, (int, float)) and math.isfinite(dt_safety) and 0 < dt_safety <= 1.0):
             raise ValueError(f"dt_safety must be in (0, 1] (fraction of the critical time step), got {dt_safety!r}")
