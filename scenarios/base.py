@@ -295,7 +295,9 @@ class Scene:
         first = self.steps == 0
         every = int(self.config["snapshot_every"])
         try:
-            bar = _Bar(self.name, progress)
+            from gouge_warp.io.progress import Progress
+
+            bar = Progress(phase=self.name, disable=None if progress is None else not progress)
             if first and every:
                 self._snapshot(out)
             while not self.done():
@@ -312,7 +314,10 @@ class Scene:
                     self._snapshot(out)
                 if self.checkpoints.due(self.state.step):
                     self._checkpoint()
-                bar.update(self.progress_fraction(), self.progress_text(), self.steps)
+                fraction = self.progress_fraction()
+                if fraction > 0:  # the ETA comes from the scene's own measure of progress
+                    bar.set_total(int(self.steps / fraction))
+                bar.update(n, info=self.progress_text())
             bar.close()
             if every:
                 self._snapshot(out)
@@ -366,30 +371,3 @@ def resume_run(run_dir: Path, progress: bool | None = None) -> int:
     summary = cls(cfg).resume(run_dir, ckpt, progress)
     print(json.dumps({k: v for k, v in summary.items() if not isinstance(v, dict)}, indent=1, default=str))
     return 0
-
-
-class _Bar:
-    """tqdm progress bar over the scene's own progress fraction; silent off a terminal."""
-
-    def __init__(self, name: str, enabled: bool | None):
-        import sys
-
-        from tqdm import tqdm
-
-        if enabled is None:
-            enabled = sys.stderr.isatty()
-        self._bar = tqdm(total=1000, desc=name, disable=not enabled, unit="", bar_format=(
-            "{desc}: {percentage:3.0f}%|{bar}| [{elapsed}<{remaining}] {postfix}"))
-        self._t0 = time.perf_counter()
-        self._done = 0
-
-    def update(self, fraction: float, text: str, steps: int) -> None:
-        target = int(1000 * min(max(fraction, 0.0), 1.0))
-        if target > self._done:
-            self._bar.update(target - self._done)
-            self._done = target
-        rate = steps / max(time.perf_counter() - self._t0, 1e-9)
-        self._bar.set_postfix_str(f"{text}, {rate:.0f} steps/s", refresh=False)
-
-    def close(self) -> None:
-        self._bar.close()

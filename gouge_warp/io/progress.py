@@ -50,6 +50,11 @@ class Progress:
             self._bar.set_postfix({k: _fmt(v) for k, v in postfix.items()}, refresh=False)
         self._bar.update(int(steps))
 
+    def set_total(self, total: int | None) -> None:
+        """Re-estimate the steps of the phase (a scene that knows its progress as a fraction)."""
+        self._bar.total = total
+        self._bar.refresh()
+
     def set_phase(self, phase: str, total: int | None = None) -> None:
         """Start a new phase: the bar restarts at 0 with its own total (steps) and rate."""
         self._bar.reset(total=total)
