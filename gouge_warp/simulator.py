@@ -36,9 +36,12 @@ GRAPH_STEPS = 16  # steps per captured CUDA graph
 
 def update_node_frames(model, state) -> None:
     _, frames = integrate.build(model.precision, model.periodic)
+    # a pose update only: dt = 0 and a scratch clock, so the state's step counter is untouched
+    scratch = wp.zeros(1, dtype=wp.int32, device=model.device)
     wp.launch(frames, dim=model.n_nodes, device=model.device,
-              inputs=[model.node_body, model.node_local, model.node_normal_local, state.body_q],
-              outputs=[state.node_offset, state.node_normal])
+              inputs=[model.node_body, model.node_local, model.node_normal_local, state.body_q, model.types.scalar(0.0)],
+              outputs=[state.node_offset, state.node_normal, scratch,
+                       wp.zeros(1, dtype=model.types.scalar, device=model.device)])
 
 
 def _grid_launches(model, state):
@@ -162,8 +165,9 @@ class Simulator:
             state.body_q, state.body_qd, state.body_f, state.body_f_last, state.step_index, state.sim_time,
             state.status,
         ]))
-        launches.append((frames, m.n_nodes, [m.node_body, m.node_local, m.node_normal_local, state.body_q,
-                                             state.node_offset, state.node_normal]))
+        launches.append((frames, m.n_nodes, [m.node_body, m.node_local, m.node_normal_local, state.body_q, s(dt),
+                                             state.node_offset, state.node_normal, state.step_index,
+                                             state.sim_time]))
         return launches
 
     def _runner(self, state, control, dt: float):

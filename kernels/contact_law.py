@@ -2,13 +2,14 @@
 
 One thread per node walks its contact slots (one per partner body) and:
 - computes the contact length L_c: the halves of P's two adjacent segments that face the
-  partner (a neighbour node touching the same partner marks that segment as facing); a node
-  whose neighbours touch nothing (a corner poking into a face) gets MODEL.md's full
-  L_c = (l_prev + l_next) / 2. Without the facing rule a vertex where three subgrains meet would
+  partner (a neighbour node bonded to or overlapping the same partner marks that segment as
+  facing); a node whose neighbours touch nothing (a corner poking into a
+  face) gets MODEL.md's full L_c = (l_prev + l_next) / 2. Without the facing rule a vertex where three subgrains meet would
   count its whole L_c against both partners and a bonded face would be about twice as strong;
 - integrates the incremental tangential gap from the relative velocity at the contact;
 - evaluates the law (stresses in Pa, compression positive) and the viscous damping;
-- adds the force (N/m) at P on A and the opposite force at the projection point on B.
+- adds the force (N/m) on A and the opposite force on B at one contact point midway between P
+  and its projection on B.
 
 Per-pass stiffness and strength factors are folded into the constants by the host (laws.py):
 with the MELODY convention each pass uses the full k_n, k_t, k_bond and half of T_bond and C_bond.
@@ -39,11 +40,15 @@ def build(precision: str, bonded: bool):
     scalar, vec2, vec3 = T.scalar, T.vec2, T.vec3
 
     @wp.func
-    def touches(c_partner: wp.array(dtype=wp.int32), node: int, slots: int, b: int):
+    def touches(c_partner: wp.array(dtype=wp.int32), c_gap: wp.array(dtype=scalar),
+                c_bond: wp.array(dtype=wp.int32), node: int, slots: int, b: int):
+        """1 when ``node`` is in contact with body b (bonded to it, or overlapping it), else 0.
+        A neighbour merely within detection range at a positive gap does not count."""
         found = int(0)
         for k in range(slots):
             if c_partner[node * slots + k] == b:
-                found = 1
+                if c_bond[node * slots + k] >= 0 or c_gap[node * slots + k] < scalar(0.0):
+                    found = 1
         return found
 
     @wp.func
@@ -119,7 +124,6 @@ def build(precision: str, bonded: bool):
         len_next = seg_length[i]
         arm_a = node_offset[i]
         qda = body_qd[a]
-        va = vec2(qda[0] - qda[2] * arm_a[1], qda[1] + qda[2] * arm_a[0])
         zero = scalar(0.0)
         for k in range(slots):
             sl = i * slots + k
@@ -134,15 +138,23 @@ def build(precision: str, bonded: bool):
                 slot_gap[sl] = zero
                 continue
             # contact length from the segments that face this partner
-            f_prev = touches(c_partner, ip, slots, b)
-            f_next = touches(c_partner, inx, slots, b)
+            # Halves of P's segments that face the partner: with one neighbour touching it, only
+            # that side; with none (a corner poking into a face) or both, both halves.
+            f_prev = touches(c_partner, c_gap, c_bond, ip, slots, b)
+            f_next = touches(c_partner, c_gap, c_bond, inx, slots, b)
             lc = scalar(0.5) * (len_prev + len_next)
-            if f_prev + f_next > 0:
+            if f_prev + f_next == 1:
                 lc = scalar(0.5) * (scalar(f_prev) * len_prev + scalar(f_next) * len_next)
             gap = c_gap[sl]
             n = c_normal[sl]
             tang = vec2(-n[1], n[0])
-            arm_b = c_arm_b[sl]
+            # One contact point C, midway between P and its projection on B: velocities are
+            # compared and the force pair is applied there, so a rigid co-rotation of A and B
+            # loads no spring and the pair exerts no net torque (angular momentum is conserved).
+            half = scalar(0.5) * gap * n
+            arm_ca = arm_a - half
+            arm_b = c_arm_b[sl] + half
+            va = vec2(qda[0] - qda[2] * arm_ca[1], qda[1] + qda[2] * arm_ca[0])
             qdb = body_qd[b]
             vb = vec2(qdb[0] - qdb[2] * arm_b[1], qdb[1] + qdb[2] * arm_b[0])
             vrel = va - vb
@@ -215,7 +227,7 @@ def build(precision: str, bonded: bool):
             slot_gap[sl] = gap
             if active != 0:
                 force = fn * n - ft * tang
-                wp.atomic_add(body_f, a, vec3(force[0], force[1], arm_a[0] * force[1] - arm_a[1] * force[0]))
+                wp.atomic_add(body_f, a, vec3(force[0], force[1], arm_ca[0] * force[1] - arm_ca[1] * force[0]))
                 wp.atomic_add(body_f, b, vec3(-force[0], -force[1], -(arm_b[0] * force[1] - arm_b[1] * force[0])))
 
     return contact_law

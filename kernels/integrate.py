@@ -101,9 +101,6 @@ def build(precision: str, periodic: bool):
             if (wp.atomic_or(status, 0, STATUS_RUNAWAY) & (STATUS_RUNAWAY | STATUS_NONFINITE)) == 0:
                 status[STATUS_BAD_BODY] = b
                 status[STATUS_BAD_STEP] = step_index[0]
-        if b == 0:
-            step_index[0] = step_index[0] + 1
-            sim_time[0] = sim_time[0] + dt
 
     @wp.kernel(module="unique")
     def update_node_frames(
@@ -113,11 +110,17 @@ def build(precision: str, periodic: bool):
         node_normal_local: wp.array(dtype=vec2),
         # State in:
         body_q: wp.array(dtype=vec3),
+        dt: scalar,
         # State out:
         node_offset: wp.array(dtype=vec2),
         node_normal: wp.array(dtype=vec2),
+        step_index: wp.array(dtype=wp.int32),
+        sim_time: wp.array(dtype=scalar),
     ):
         i = wp.tid()
+        if i == 0:  # here, not in integrate, whose threads read the step number for messages
+            step_index[0] = step_index[0] + 1
+            sim_time[0] = sim_time[0] + dt
         th = body_q[node_body[i]][2]
         c = wp.cos(th)
         s = wp.sin(th)

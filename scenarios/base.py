@@ -220,14 +220,23 @@ class Scene:
         self.build()  # any failure here leaves no folder behind
         created = not out.exists()
         out.mkdir(parents=True, exist_ok=True)
+        self._preexisting = set() if created else {p.name for p in out.iterdir()}
         self.steps = 0
         try:
             self._open_products(out, resume=None)
         except BaseException:
-            if created:
-                shutil.rmtree(out, ignore_errors=True)
+            self._remove_own_files(out, created)
             raise
         return self._loop(out, progress, created)
+
+    def _remove_own_files(self, out: Path, created: bool) -> None:
+        """Undo a run that failed before its first step: the folder, or what this run put in it."""
+        if created:
+            shutil.rmtree(out, ignore_errors=True)
+            return
+        for p in out.iterdir():
+            if p.name not in self._preexisting:
+                shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink(missing_ok=True)
 
     def resume(self, out: Path, ckpt_path: Path, progress: bool | None = None) -> dict:
         from gouge_warp.io.checkpoint import load_checkpoint, restore
@@ -241,7 +250,7 @@ class Scene:
         self.apply_controls()
         self._open_products(out, resume=ckpt | {"extra": extra})
         self.log.info("resumed from %s at step %d", ckpt_path.name, int(ckpt["step"]))
-        return self._loop(out, progress, created=False)
+        return self._loop(out, progress, created=False)  # a resumed run never removes files
 
     def _open_products(self, out: Path, resume: dict | None) -> None:
         from gouge_warp.io.checkpoint import CheckpointManager
@@ -339,10 +348,10 @@ class Scene:
                     closer()
                 except Exception:
                     pass
-            if created and first:
+            if first and hasattr(self, "_preexisting"):
                 root.removeHandler(self._handler)
                 self._handler.close()
-                shutil.rmtree(out, ignore_errors=True)
+                self._remove_own_files(out, created)
             raise
         finally:
             root.removeHandler(self._handler)
