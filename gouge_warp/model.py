@@ -122,7 +122,7 @@ class ContactOptions:
     contact_margin: free-contact detection distance beyond touching, m (None: 2 % of the median
         subgrain segment length); bonded models add the largest bond opening.
     slots_per_node: contact slots per node (partner bodies a node can touch at once).
-    cell_capacity: segments per grid cell (None: four times the initial maximum, at least 64).
+    cell_capacity: segments per grid cell (None: eight times the initial maximum, at least 128).
     overlap_fraction: an overlap deeper than this fraction of the median subgrain size stops the
         run (tunnelling guard); candidates 1.5 times deeper are not contacts at all.
     """

@@ -98,8 +98,9 @@ def detect_contacts(model) -> dict[str, np.ndarray]:
         break
     counts = state.cell_count.numpy()
     if model.options.cell_capacity is None:
-        # compaction and fragments crowd cells during a run: four times the initial need
-        model.cell_capacity = int(max(64, 4 * counts.max()))
+        # Compaction and fragments crowd cells during a run (a crushed zone under a Brazilian
+        # platen needed 126 where 30 were needed at the start): eight times the initial need.
+        model.cell_capacity = int(max(128, 8 * counts.max()))
     return dict(partner=state.c_partner.numpy(), gap=state.c_gap.numpy(), segment=state.c_segment.numpy(),
                 status=status, max_cell_count=int(counts.max()))
 

@@ -46,6 +46,17 @@ def write_json(path: Path, data: dict) -> None:
     atomic_write_text(path, json.dumps({k: _jsonable(v) for k, v in data.items()}, indent=2, default=_jsonable) + "\n")
 
 
+def _git_commit() -> str | None:
+    """The commit of the code that runs (None outside a git checkout)."""
+    import subprocess
+
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=Path(__file__).parent, capture_output=True,
+                              text=True, timeout=5).stdout.strip() or None
+    except Exception:
+        return None
+
+
 class SeriesWriter:
     """series.csv, appended one row per record and flushed (a crash keeps what was written)."""
 
@@ -184,7 +195,7 @@ class Scene:
         import warp as wp
 
         return dict(self.config) | dict(
-            scene=self.name, code_version=__version__, device_resolved=self.device,
+            scene=self.name, code_version=__version__, code_commit=_git_commit(), device_resolved=self.device,
             device_description=device_description(self.device), warp_version=wp.__version__,
             python=platform.python_version(), host=platform.node(),
             units={p.name: p.unit for p in self.params()},
