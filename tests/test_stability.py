@@ -575,11 +575,6 @@ def test_long_run_free_grain_keeps_its_momentum(device):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="kernels/contact_law.py evaluates the relative velocity at two points (the node P on A, "
-                          "its projection P' on B) and applies the force pair there too: a rigid spin w creeps the "
-                          "tangential gap by w * gap per unit time and the couple gap x F_t is not balanced. Over 1e6 "
-                          "steps at 2e4 rad/s the total energy rises by 1.3 % (7 % with the older, smaller dt) and "
-                          "the angular momentum falls by 2.9 % (4.9 %)", strict=False)
 def test_long_run_free_spinning_grain_gains_no_energy_and_keeps_its_spin(device):
     run = _spinning_grain_long_run(device)
     assert run["energy"].max() < 1.0 + 1e-4  # no growth once nothing moves inside the grain
