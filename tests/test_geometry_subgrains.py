@@ -3,6 +3,8 @@
 import math
 
 import numpy as np
+
+from gouge_warp.geometry import figures
 import pytest
 import shapely
 
@@ -16,19 +18,7 @@ D_SUB = 10e-6
 
 def comb_outline(d=D_SUB):
     """A disc with seven narrow slots: Voronoi cells straddling a slot come out in two parts."""
-    t = np.linspace(0, 2 * np.pi, 120, endpoint=False)
-    r = 8 * d
-    shape = shapely.Polygon(np.column_stack([r * np.cos(t), r * np.sin(t)]))
-    for k in range(-3, 4):
-        shape = shape.difference(shapely.box((2.2 * k - 0.125) * d, -0.3 * r, (2.2 * k + 0.125) * d, r + d))
-    xy = np.asarray(shape.exterior.coords)[:-1]
-    keep = [0]
-    for i in range(1, len(xy)):  # the slot corners fall close to circle vertices: thin them
-        if np.hypot(*(xy[i] - xy[keep[-1]])) > 0.05 * d and np.hypot(*(xy[i] - xy[0])) > 0.05 * d:
-            keep.append(i)
-    xy = xy[keep]
-    return xy if polygon_area(xy) > 0 else xy[::-1]
-
+    return figures.comb_outline(d)
 
 def grains():
     """(outline, split) for a few default grains, a rough grain and the comb."""

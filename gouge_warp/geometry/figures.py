@@ -73,7 +73,9 @@ def grains_figure(path, seed: int = 0) -> None:
     plt.close(fig)
 
 
-def _comb(d: float) -> np.ndarray:
+def comb_outline(d: float) -> np.ndarray:
+    """A disc of radius 8 d with seven narrow slots (m): Voronoi cells straddling a slot come out
+    in two parts. Used by the subgrain figure and the subgrain tests."""
     import shapely
 
     t = np.linspace(0, 2 * np.pi, 120, endpoint=False)
@@ -96,7 +98,7 @@ def subgrains_figure(path) -> None:
 
     d = 10e-6
     grain = grain_outline(FourierDescriptors(), np.random.default_rng(5), diameter=120e-6, spacing=d / 3)
-    comb = _comb(d)
+    comb = comb_outline(d)
     fig, axes = plt.subplots(1, 2, figsize=(11, 5.6))
     for ax, xy, title in (
         (axes[0], grain, "default grain, d = D/12: cells, vertices (dots), bonds (red)"),
