@@ -159,7 +159,8 @@ class Control:
         if not (0 <= body < self.model.n_bodies) or self.model.body_kinematic_np[body] == 0:
             raise ValueError(f"body {body} is not a wall")
 
-    def _push(self) -> None:
+    def push(self) -> None:
+        """Copy the host arrays (*_np) to the device: call after editing them directly."""
         for name in ("wall_velocity", "wall_mode", "wall_force", "wall_mass", "wall_damping"):
             arr = getattr(self, name)
             arr.assign(wp.array(getattr(self, name + "_np"), dtype=arr.dtype, device=arr.device))
@@ -168,7 +169,7 @@ class Control:
         """Imposed velocity of a wall (m/s, rad/s) on its velocity-driven degrees of freedom."""
         self._wall(body)
         self.wall_velocity_np[body] = (vx, vy, omega)
-        self._push()
+        self.push()
 
     def set_servo(self, body: int, force_x: float | None = None, force_y: float | None = None,
                   mass: float | None = None, damping: float = 0.0) -> None:
@@ -191,4 +192,4 @@ class Control:
         if mass is not None:
             self.wall_mass_np[body] = mass
         self.wall_damping_np[body] = damping
-        self._push()
+        self.push()

@@ -151,7 +151,7 @@ class ShearScene(Scene):
     def _set_target(self, sigma: float) -> None:
         self.target = sigma
         self.control.wall_force_np[self.top, 1] = -sigma * self.L
-        self.control._push()
+        self.control.push()
 
     # -- loop -----------------------------------------------------------------------------------
     def next_chunk(self) -> int:

@@ -197,7 +197,10 @@ def test_killed_writer_leaves_a_valid_checkpoint(tmp_path):
         for line in proc.stdout:  # Warp prints its banner first
             if line.strip() == "ready":
                 break
-        time.sleep(0.3)
+        # kill while a temporary file is being written (polling: a fixed delay is flaky on a loaded machine)
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline and not list(ck.checkpoint_dir(tmp_path).glob(TMP_PREFIX + "*")):
+            time.sleep(0.01)
     finally:
         proc.send_signal(signal.SIGKILL)
         proc.wait()

@@ -260,7 +260,7 @@ def restore(model, state, control, ckpt: Mapping) -> dict:
             raise CheckpointMismatchError(f"checkpoint control field {name!r} has shape {src.shape}, "
                                           f"the model needs {dst.shape}")
         dst[...] = src
-    control._push()
+    control.push()
     return dict(ckpt["extra"])
 
 
