@@ -503,4 +503,6 @@ class Model:
             n_bond_pairs=self.n_bond_pairs, precision=self.precision, device=self.device,
             periodic=self.periodic, grid=(self.nx, self.ny), cell_size=self.cell_size,
             dt_critical=self.dt_critical, detection=self.detection, skin=self.skin,
+            # declared bond pairs that found no contact within gap_ini at the start (not bonded)
+            n_bond_pairs_missing=len(self.bonds_missing),
         )

@@ -10,7 +10,6 @@ The host reads the status word every ``check_interval`` steps.
 from __future__ import annotations
 
 import math
-import warnings
 
 import numpy as np
 import warp as wp
@@ -298,8 +297,3 @@ def check_initial_overlaps(model, tolerance: float | None = None) -> list[tuple[
                 key = (min(i, j), max(i, j))
                 found[key] = max(found.get(key, 0.0), depth)
     return [(model.body_names[i], model.body_names[k], -d) for (i, k), d in sorted(found.items(), key=lambda x: -x[1])]
-
-
-def warn_if(condition: bool, message: str) -> None:
-    if condition:
-        warnings.warn(message, stacklevel=2)

@@ -120,14 +120,6 @@ class State:
                 raise ValueError(f"checkpoint field {name!r} has shape {src.shape}, the model needs {dst.shape}")
             dst.assign(wp.array(src, dtype=dst.dtype, device=dst.device))
 
-    def clone(self) -> "State":
-        other = State.__new__(State)
-        other.__dict__.update(self.__dict__)
-        for name, value in self.__dict__.items():
-            if isinstance(value, wp.array):
-                setattr(other, name, wp.clone(value))
-        return other
-
     def breakage_events(self) -> dict[str, np.ndarray]:
         """The breakage log so far: bond id, step and mode (1 tension, 2 shear, 3 lost)."""
         n = min(int(self.event_count.numpy()[0]), self.event_bond.shape[0])
