@@ -15,6 +15,8 @@ RESULTS = Path(__file__).resolve().parent / "results"
 
 
 def git_commit() -> str:
+    if os.environ.get("GOUGE_WARP_COMMIT"):  # a copy of the tree without .git (the GPU machine)
+        return os.environ["GOUGE_WARP_COMMIT"]
     try:
         out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
                              cwd=Path(__file__).parent, check=True).stdout.strip()

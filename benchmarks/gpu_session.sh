@@ -1,27 +1,102 @@
 #!/usr/bin/env bash
-# One batched session on the GPU machine (see shared/gpu/README.md): install this checkout
-# without dependencies, run the CUDA half of the test suite, the throughput benchmark and a
-# quick Brazilian run. Logs and records go to $OUT. Usage: bash benchmarks/gpu_session.sh [budget_s]
+# The GPU work of a session, in the few calls of the device tool (see ../shared/gpu/README.md).
+# The machine is given back 30 s after a call, so the calls follow each other at once:
+#   call 1 (carry .gpu/a):  mkdir -p /tmp/wparts && cp .gpu/a/part_* /tmp/wparts/
+#   call 2 (carry .gpu/b):  GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh main
+#   call 3..:               GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh poll 560
+# `main` installs Warp and this tree, checks the CUDA path on a quick Brazilian run (and stops
+# there if it fails), measures throughput on an otherwise idle GPU, starts the reference runs
+# in the background (setsid: they outlive the call, not the machine), then runs the CUDA tests
+# and the restart-tolerance check beside them. Every call ends by copying what the runs have
+# written so far to $OUT, so a machine lost mid-way still leaves the partial curves.
 set -u
-export PYTHONUNBUFFERED=1 MPLBACKEND=Agg
+export PYTHONUNBUFFERED=1 MPLBACKEND=Agg GOUGE_WARP_COMMIT=${GOUGE_WARP_COMMIT:-unknown}
 OUT=${OUT:-/tmp/out}
-mkdir -p "$OUT"
-budget=${1:-300}
-start=$(date +%s)
-left() { echo $(( budget - ($(date +%s) - start) )); }
-nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$OUT/gpu.txt" 2>&1
-python3 -m pip install -q --no-index --no-deps --no-build-isolation -e . > "$OUT/pip.log" 2>&1 || echo "pip failed" >> "$OUT/pip.log"
-python3 -c "import gouge_warp.kernels, warp as wp; wp.init(); print(wp.get_cuda_devices())" >> "$OUT/pip.log" 2>&1
-# tests: only the CUDA parametrisation (this Warp build has no CPU compiler)
-GOUGE_WARP_TEST_DEVICES=cuda:0 timeout $(( $(left) / 3 )) python3 -m pytest -q -p no:cacheprovider -k "cuda" \
-  tests/test_engine.py tests/test_contact_analytics.py tests/test_bonds.py > "$OUT/tests.log" 2>&1
-echo "tests rc=$?" >> "$OUT/tests.log"
-timeout $(( $(left) * 2 / 3 )) python3 benchmarks/throughput.py --device cuda --n 1000 16000 64000 256000 --periodic no \
-  --steps 2000 > "$OUT/throughput.log" 2>&1
-echo "throughput rc=$?" >> "$OUT/throughput.log"
-cp benchmarks/results/throughput.json "$OUT/throughput.json" 2>/dev/null
-timeout $(( $(left) - 10 )) gouge-warp run brazilian --device cuda --out "$OUT/brazilian_quick" --quiet \
-  > "$OUT/brazilian.log" 2>&1
-echo "brazilian rc=$?" >> "$OUT/brazilian.log"
-cp "$OUT/brazilian_quick/summary.json" "$OUT/brazilian_summary.json" 2>/dev/null
-rm -rf "$OUT/brazilian_quick"
+RUNS=/tmp/runs
+REF_WALL=${REF_WALL:-1150}   # wall-time limit of each reference run, s (they stop cleanly, resumable)
+mkdir -p "$OUT" "$RUNS"
+t_call=$(date +%s)
+elapsed() { echo $(( $(date +%s) - t_call )); }
+env_on() { export PYTHONPATH=/tmp/pkg:/tmp/gpusite; }
+
+setup() {
+  cat /tmp/wparts/part_* .gpu/b/part_* > /tmp/warp.tar.xz || return 1
+  mkdir -p /tmp/gpusite
+  python3 -c "import tarfile; tarfile.open('/tmp/warp.tar.xz').extractall('/tmp/gpusite')" || return 1
+  python3 -m pip install -q --no-index --no-deps --target /tmp/gpusite .gpu/b/wheels/*.whl || return 1
+  if ls /tmp/wparts/w/*.whl >/dev/null 2>&1; then
+    python3 -m pip install -q --no-index --no-deps --target /tmp/gpusite /tmp/wparts/w/*.whl
+  fi
+}
+
+install_tree() {  # the package-dir mapping of pyproject.toml, by copying (no pip, no .git there)
+  rm -rf /tmp/pkg && mkdir -p /tmp/pkg
+  cp -r gouge_warp /tmp/pkg/gouge_warp && cp -r kernels /tmp/pkg/gouge_warp/kernels \
+    && cp -r scenarios /tmp/pkg/gouge_warp/scenarios
+}
+
+progress() {
+  for r in "$RUNS"/*/; do
+    [ -f "$r/series.csv" ] || continue
+    n=$(($(wc -l < "$r/series.csv") - 1))
+    state=running; [ -f "$r/summary.json" ] && state=finished
+    grep -q "stopped at the wall-time limit" "$r/run.log" 2>/dev/null && [ ! -f "$r/summary.json" ] && state=stopped
+    echo "$(basename "$r"): $state, $n records, last: $(tail -n 1 "$r/series.csv" | cut -c1-200)"
+  done | tee "$OUT/progress.txt"
+}
+
+pack() {  # every run folder without its checkpoints, one archive each (at most 8 files come back)
+  for r in "$RUNS"/*/; do
+    name=$(basename "$r")
+    tar -czf "$OUT/$name.tgz" -C "$RUNS" --exclude=checkpoints "$name" 2>/dev/null
+  done
+  cp benchmarks/results/throughput.json "$OUT/" 2>/dev/null
+  cp benchmarks/results/restart_tolerance.json "$OUT/" 2>/dev/null
+  ls -la "$OUT"
+}
+
+wait_until() {  # $1: seconds since the call started; returns early once no reference run is running
+  while [ "$(elapsed)" -lt "$1" ]; do
+    if ! pgrep -f "gouge_warp run" >/dev/null && ! pgrep -f "gouge_warp resume" >/dev/null; then break; fi
+    sleep 10
+  done
+}
+
+case "${1:-main}" in
+  main)
+    nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$OUT/gpu.txt" 2>&1
+    setup > "$OUT/setup.log" 2>&1 || { cat "$OUT/setup.log"; exit 1; }
+    install_tree && env_on
+    python3 -c "import warp as wp; wp.init(); print(wp.get_cuda_devices())" >> "$OUT/setup.log" 2>&1
+    python3 -c "import gouge_warp.kernels, gouge_warp.scenarios.shear, matplotlib, tqdm, shapely, h5py" \
+      >> "$OUT/setup.log" 2>&1 || { cat "$OUT/setup.log"; exit 1; }
+    echo "setup done at $(elapsed) s"
+    # 1. the CUDA path, end to end (compiles the kernels for sm_90 on the way)
+    timeout 240 python3 -m gouge_warp run brazilian --device cuda --set vtk=false --out "$RUNS/brazilian-quick" \
+      --quiet > "$OUT/brazilian.log" 2>&1
+    rc=$?; echo "brazilian quick rc=$rc at $(elapsed) s"
+    if [ $rc -ne 0 ]; then tail -n 60 "$OUT/brazilian.log"; pack; exit 1; fi
+    # 2. throughput on the idle GPU (before anything else shares it)
+    timeout 200 python3 benchmarks/throughput.py --device cuda --n 1000 16000 64000 --periodic no --steps 2000 \
+      > "$OUT/throughput.log" 2>&1
+    echo "throughput rc=$? at $(elapsed) s"; grep "N=" "$OUT/throughput.log"
+    # 3. the reference runs, in the background
+    for scene in oedometer shear; do
+      setsid nohup python3 -m gouge_warp run $scene --device cuda --set vtk=false --set checkpoint_every_s=60 \
+        --set max_wall_time_s=$REF_WALL --out "$RUNS/$scene-reference" --quiet > "$RUNS/$scene.out" 2>&1 < /dev/null &
+    done
+    sleep 2; echo "reference runs started at $(elapsed) s"
+    # 4. the CUDA half of the tests and the restart tolerance, beside them
+    GOUGE_WARP_TEST_DEVICES=cuda:0 timeout 180 python3 -m pytest -q -p no:cacheprovider -k cuda \
+      --continue-on-collection-errors tests/ > "$OUT/tests.log" 2>&1
+    echo "tests rc=$? at $(elapsed) s"; tail -n 15 "$OUT/tests.log"
+    timeout 120 python3 benchmarks/restart_tolerance.py --device cuda > "$OUT/restart.log" 2>&1
+    echo "restart tolerance rc=$? at $(elapsed) s"; tail -n 14 "$OUT/restart.log"
+    wait_until 560
+    progress; pack ;;
+  poll)
+    env_on
+    wait_until "${2:-560}"
+    progress; pack ;;
+  *) echo "usage: gpu_session.sh main|poll [seconds]"; exit 2 ;;
+esac

@@ -26,8 +26,10 @@ from gouge_warp.simulator import Simulator  # noqa: E402
 R = 5e-6  # hexagon circumradius, m
 
 
-def measure(n: int, steps: int, device: str, precision: str, periodic: bool, warmup: int = 1000) -> dict:
-    builder, _ = hexagon_packing(ModelBuilder, n, R, seed=1, periodic=periodic, wall_speed=2.0)
+def measure(n: int, steps: int, device: str, precision: str, periodic: bool, warmup: int = 1000,
+            builder=None) -> dict:
+    if builder is None:  # the packing is built once per (n, periodic) by main(): it is slow in Python
+        builder, _ = hexagon_packing(ModelBuilder, n, R, seed=1, periodic=periodic, wall_speed=2.0)
     law = ContactLaw(k_n=1e15, k_t=1e15, mu_p=0.5, gamma=0.3)
     model = builder.finalize(law, device=device, precision=precision)
     sim = Simulator(model, dt_safety=0.5, check_interval=500)
@@ -62,9 +64,10 @@ def main(argv=None) -> int:
     records = []
     periodic = {"no": [False], "yes": [True], "both": [False, True]}[a.periodic]
     for n in a.n:
-        for prec in a.precision:
-            for per in periodic:
-                r = base_record("throughput", desc) | measure(n, a.steps, device, prec, per)
+        for per in periodic:
+            builder, _ = hexagon_packing(ModelBuilder, n, R, seed=1, periodic=per, wall_speed=2.0)
+            for prec in a.precision:
+                r = base_record("throughput", desc) | measure(n, a.steps, device, prec, per, builder=builder)
                 records.append(r)
                 print(f"N={n:7d} {prec} periodic={per!s:5}: {r['subgrain_steps_per_s']:.3e} subgrain-steps/s "
                       f"({r['wall_time_s']:.2f} s for {a.steps} steps, {r['contacts_per_body']:.2f} contacts/body)",

@@ -64,7 +64,9 @@ def cmd_run(args) -> int:
 def cmd_resume(args) -> int:
     from gouge_warp.scenarios.base import resume_run
 
-    return resume_run(Path(args.run_dir), progress=False if args.quiet else None)
+    from gouge_warp.config import parse_set
+
+    return resume_run(Path(args.run_dir), progress=False if args.quiet else None, overrides=parse_set(args.sets))
 
 
 def cmd_sweep(args) -> int:
@@ -87,6 +89,8 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("resume", help="continue a run from its last checkpoint")
     s.add_argument("run_dir")
     s.add_argument("--quiet", action="store_true")
+    s.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
+                   help="change a run-control parameter for this segment: max_wall_time_s, checkpoint_every_s")
     s.set_defaults(func=cmd_resume)
     w = sub.add_parser("sweep", help="run every case of a study file (TOML) and collect the summaries")
     w.add_argument("file")

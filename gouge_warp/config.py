@@ -109,6 +109,10 @@ def common_params() -> list[Param]:
         Param("checkpoint_every_s", 600.0, "s", 0, None, "wall time between checkpoints"),
         Param("snapshot_every", 100, "records", 0, None, "records between VTK/HDF5 snapshots (0: none)",
               kind=int, low_open=False),
+        Param("vtk", True, kind=bool, doc="write VTK snapshots for ParaView (needs pyvista); HDF5 snapshots are "
+              "written either way"),
+        Param("max_wall_time_s", None, "s", 0, None, "stop cleanly after this wall time, with a checkpoint that "
+              "`gouge-warp resume` continues (None: no limit)", nullable=True),
     ]
 
 

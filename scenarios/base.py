@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import logging
 import platform
 import shutil
@@ -47,9 +48,12 @@ def write_json(path: Path, data: dict) -> None:
 
 
 def _git_commit() -> str | None:
-    """The commit of the code that runs (None outside a git checkout)."""
+    """The commit of the code that runs (None outside a git checkout). GOUGE_WARP_COMMIT names it
+    where the code travels without its .git (a copy of the tree on a GPU machine)."""
     import subprocess
 
+    if os.environ.get("GOUGE_WARP_COMMIT"):
+        return os.environ["GOUGE_WARP_COMMIT"]
     try:
         return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=Path(__file__).parent, capture_output=True,
                               text=True, timeout=5).stdout.strip() or None
@@ -203,9 +207,11 @@ class Scene:
 
     # -- persistence of the scene's host-side state (checkpoints) ---------------------------
     persist: tuple[str, ...] = ()  # attribute names saved in checkpoints (JSON-able or arrays)
+    wall_time_before_s = 0.0  # wall time of the segments before a resume, s
+    segments = 1  # invocations (run, then each resume) that made this run
 
     def checkpoint_extra(self) -> dict:
-        out = {}
+        out = {"wall_time_before_s": self._wall_time(), "segments": self.segments}
         for name in self.persist + ("steps",):
             v = getattr(self, name)
             if isinstance(v, tuple):
@@ -216,9 +222,10 @@ class Scene:
         return out
 
     def restore_extra(self, extra: dict) -> None:
-        for name in self.persist + ("steps",):
+        for name in self.persist + ("steps", "wall_time_before_s", "segments"):
             if name in extra:
                 setattr(self, name, extra[name])
+        self.segments += 1
 
     def apply_controls(self) -> None:
         """Re-apply host-side controls after a restore (default: the checkpointed Control holds them)."""
@@ -228,6 +235,7 @@ class Scene:
         """Build, run to the end and write every product into the run folder ``out``."""
         out = Path(out)
         self._t_start = time.perf_counter()
+        self._check_writers()
         self.build()  # any failure here leaves no folder behind
         created = not out.exists()
         out.mkdir(parents=True, exist_ok=True)
@@ -239,6 +247,19 @@ class Scene:
             self._remove_own_files(out, created)
             raise
         return self._loop(out, progress, created)
+
+    def _check_writers(self) -> None:
+        """Fail before anything is built when a product's writer is missing (not after hours)."""
+        if self.config["vtk"]:
+            try:
+                import pyvista  # noqa: F401
+            except ImportError:
+                raise ValueError("vtk = true needs pyvista, which is not installed: install it or set vtk=false "
+                                 "(the HDF5 snapshots in run.h5 are written either way)") from None
+
+    def _wall_time(self) -> float:
+        """Wall time of the whole run so far, seconds: the earlier segments of a resumed run included."""
+        return self.wall_time_before_s + time.perf_counter() - self._t_start
 
     def _remove_own_files(self, out: Path, created: bool) -> None:
         """Undo a run that failed before its first step: the folder, or what this run put in it."""
@@ -253,6 +274,7 @@ class Scene:
         from gouge_warp.io.checkpoint import load_checkpoint, restore
 
         self._t_start = time.perf_counter()
+        self._check_writers()
         self.build()
         ckpt = load_checkpoint(ckpt_path)
         self.sim = type(self.sim)(self.model, dt=float(ckpt["dt"]), check_interval=self.sim.check_interval)
@@ -287,8 +309,8 @@ class Scene:
             self.run_file.write_model(self.model)
         else:
             self.run_file = RunFile.reopen(out / "run.h5", int(resume["step"]))
-        self.pvd = PvdCollection(out)
-        if resume is not None:
+        self.pvd = PvdCollection(out) if self.config["vtk"] else None
+        if resume is not None and self.pvd is not None:
             self.pvd.drop_after(float(resume["time"]))
         self.checkpoints = CheckpointManager(out, every_seconds=self.config["checkpoint_every_s"], keep=2)
         if resume is not None:
@@ -300,8 +322,9 @@ class Scene:
 
         t = self.state.time
         dmg = self.damage.subgrain(self.state) if hasattr(self, "damage") else None
-        files = write_vtk_snapshot(out, self.pvd.next_index, t, self.model, self.state, damage=dmg)
-        self.pvd.add(t, files)
+        if self.pvd is not None:
+            files = write_vtk_snapshot(out, self.pvd.next_index, t, self.model, self.state, damage=dmg)
+            self.pvd.add(t, files)
         self.run_file.write_snapshot(self.model, self.state, time=t, damage=dmg)
 
     def _checkpoint(self) -> None:
@@ -314,6 +337,7 @@ class Scene:
         root = logging.getLogger("gouge_warp")
         first = self.steps == 0
         every = int(self.config["snapshot_every"])
+        limit = self.config["max_wall_time_s"]
         try:
             from gouge_warp.io.progress import Progress
 
@@ -334,6 +358,9 @@ class Scene:
                     self._snapshot(out)
                 if self.checkpoints.due(self.state.step):
                     self._checkpoint()
+                if limit is not None and time.perf_counter() - self._t_start >= limit and not self.done():
+                    bar.close()
+                    return self._stop(out, limit)
                 fraction = self.progress_fraction()
                 if fraction > 0:  # the ETA comes from the scene's own measure of progress
                     bar.set_total(int(self.steps / fraction))
@@ -341,8 +368,9 @@ class Scene:
             bar.close()
             if every:
                 self._snapshot(out)
-            self.wall_time_s = time.perf_counter() - self._t_start
+            self.wall_time_s = self._wall_time()
             summary = self.summary(self.series) | dict(steps=self.steps, wall_time_s=self.wall_time_s,
+                                                        run_segments=self.segments,
                                                         device=device_description(self.device))
             self.run_file.write_events(self.state.breakage_events(), self.model, dt=self.sim.dt)
             self._checkpoint()
@@ -369,7 +397,25 @@ class Scene:
             self._handler.close()
 
 
-def resume_run(run_dir: Path, progress: bool | None = None) -> int:
+    def _stop(self, out: Path, limit: float) -> dict:
+        """End this invocation at the wall-time limit: checkpoint, flush, plot what there is."""
+        self._checkpoint()
+        self.run_file.close()
+        self.series.close()
+        try:  # the curves so far; a scene whose plots need a later phase simply has none yet
+            self.plots(out, self.series)
+        except Exception as exc:  # noqa: BLE001 - a plot must not lose the checkpoint just written
+            self.log.warning("plots of the partial run failed: %s", exc)
+        self.log.info("stopped at the wall-time limit (max_wall_time_s = %g s) at step %d, t = %.6g s; "
+                      "continue with: gouge-warp resume %s", limit, self.state.step, self.state.time, out)
+        return dict(stopped=True, steps=self.steps, time=self.state.time, wall_time_s=self._wall_time(),
+                    run_segments=self.segments, resume_command=f"gouge-warp resume {out}")
+
+
+RESUME_OVERRIDES = ("max_wall_time_s", "checkpoint_every_s")  # run control only: the physics is the saved one
+
+
+def resume_run(run_dir: Path, progress: bool | None = None, overrides: dict | None = None) -> int:
     """``gouge-warp resume DIR``: continue a run from its last good checkpoint."""
     from gouge_warp.cli import scene_class
     from gouge_warp.config import resolve
@@ -386,7 +432,10 @@ def resume_run(run_dir: Path, progress: bool | None = None) -> int:
     saved = json.loads((run_dir / "config.json").read_text())
     cls = scene_class(saved["scene"])
     names = {p.name for p in cls.params()}
-    cfg = resolve(cls.params(), {k: v for k, v in saved.items() if k in names})
+    bad = sorted(set(overrides or {}) - set(RESUME_OVERRIDES))
+    if bad:
+        raise ValueError(f"resume can change only {', '.join(RESUME_OVERRIDES)}; not {', '.join(bad)}")
+    cfg = resolve(cls.params(), {k: v for k, v in saved.items() if k in names}, None, overrides)
     cfg["preset"] = saved.get("preset")
     summary = cls(cfg).resume(run_dir, ckpt, progress)
     print(json.dumps({k: v for k, v in summary.items() if not isinstance(v, dict)}, indent=1, default=str))

@@ -1,10 +1,15 @@
 """Oedometric test: breakable angular grains in a rigid box, compressed by the top wall
 (SCENARIOS.md B).
 
-The bottom and side walls are fixed; the top wall moves down at ``wall_velocity``. The
+The bottom and side walls are fixed; the top wall moves down at ``approach_velocity`` until it
+first touches a grain (no grain feels the wall before, so its speed there is no physics, only
+cost: the loose packing leaves ~25 % of the box above the grains), then at ``wall_velocity``. The
 vertical stress is the resisting force on the top wall over the box width (Pa). The vertical
-strain is measured from the *zero-load height*: the top wall's height when the vertical stress
-first exceeds ``contact_stress`` (the sample's loose top surface before that is not strain).
+strain is measured from the *zero-load height*: the top wall's height at the start of the first
+stretch of records over which the vertical stress stays above ``contact_stress`` for
+``load_confirm_strain`` of wall travel. A single touch does not count: a wall at V2 that meets
+a free grain gives a stress spike of tens of MPa for a few steps, after which the grain flies
+off and the stress is zero again, so "first exceeds" would measure from the loose top surface.
 The run stops at ``max_strain``. Damage maps are drawn at ``map_strains``.
 """
 
@@ -32,9 +37,12 @@ class OedometerScene(Scene):
         Param("grain_diameter", 25e-6, "m", 0, None, "median equivalent grain diameter"),
         Param("subgrain_size", 2e-6, "m", 0, None, "mean subgrain diameter"),
         Param("wall_velocity", 0.05, "m/s", 0, 100, "velocity of the top wall (V2)"),
+        Param("approach_velocity", 0.5, "m/s", 0, 100, "top wall velocity until it first touches a grain"),
         Param("max_strain", 0.06, "-", 0, 0.5, "stop at this vertical strain"),
         Param("record_strain", 5e-5, "-", 0, 0.01, "vertical strain between records"),
         Param("contact_stress", 0.1e6, "Pa", 0, None, "vertical stress that defines the zero-load height"),
+        Param("load_confirm_strain", 1e-3, "-", 0, 0.1, "wall travel (fraction of the box) over which the stress "
+              "must stay above contact_stress to fix the zero-load height"),
         Param("map_strains", "0.02,0.04,0.06", kind=str, doc="comma-separated strains of the damage maps"),
     ]
     common_overrides = dict(k_n=2e15, k_t=2e15, k_bond=2e15, t_bond=300e6, c_bond=300e6, gap_ini=4e-10)
@@ -46,7 +54,7 @@ class OedometerScene(Scene):
         "grains40": dict(n_grains=40, box_size=200e-6),
     }
     default_preset = "reference"
-    persist = ("h0", "strain", "stress", "map_strains")
+    persist = ("h0", "strain", "stress", "map_strains", "approaching", "loaded", "above")
     series_columns = {"time": "s", "wall_height": "m", "vertical_strain": "-", "vertical_stress": "Pa",
                       "damage": "-", "broken_bonds": "-", "kinetic_energy": "J/m"}
 
@@ -66,12 +74,16 @@ class OedometerScene(Scene):
         self.bottom = b.add_wall(_box(-t, -t, L + t, 0.0), name="bottom wall")
         self.left = b.add_wall(_box(-t, 0.0, 0.0, L + t), name="left wall")
         self.right = b.add_wall(_box(L, 0.0, L + t, L + t), name="right wall")
-        self.top = b.add_wall(_box(0.0, L, L, L + t), motion="velocity", velocity=(0.0, -c["wall_velocity"]),
-                              name="top wall")
+        self.approaching = c["approach_velocity"] > c["wall_velocity"]
+        v = c["approach_velocity"] if self.approaching else c["wall_velocity"]
+        self.top = b.add_wall(_box(0.0, L, L, L + t), motion="velocity", velocity=(0.0, -v), name="top wall")
         b.set_domain(-t, -t, L + t, L + t)
         self.finalize(b)
         self.L = L
-        self.h0 = None  # zero-load height, m
+        self.h0 = None  # zero-load height, m (provisional until self.loaded)
+        self.loaded = False
+        self.above = 0  # consecutive records above contact_stress
+        self.confirm_records = max(1, int(np.ceil(c["load_confirm_strain"] / c["record_strain"])))
         self.strain = 0.0
         self.stress = 0.0
         self.steps_per_record = max(1, int(round(c["record_strain"] * L / (c["wall_velocity"] * self.sim.dt))))
@@ -91,8 +103,22 @@ class OedometerScene(Scene):
         f = self.state.body_f_last.numpy()
         h = self._wall_height()
         self.stress = float(f[self.top, 1]) / self.L
-        if self.h0 is None and self.stress > self.config["contact_stress"]:
-            self.h0 = h
+        if self.approaching and f[self.top, 1] != 0.0:  # first touch: from here on the wall moves at V2
+            self.approaching = False
+            self.control.set_wall_velocity(self.top, 0.0, -self.config["wall_velocity"], 0.0)
+            self.control.push()
+            self.log.info("top wall touched the grains at height %.4g m (t = %.4g s); now at V2 = %g m/s",
+                          h, self.steps * self.sim.dt, self.config["wall_velocity"])
+        if not self.loaded:
+            if self.stress > self.config["contact_stress"]:
+                self.h0 = h if self.h0 is None else self.h0
+                self.above += 1
+                self.loaded = self.above >= self.confirm_records
+                if self.loaded:
+                    self.log.info("zero-load height %.6g m (stress above %g Pa over %d records)", self.h0,
+                                  self.config["contact_stress"], self.above)
+            else:  # a touch, not a load: start again
+                self.h0, self.above = None, 0
         self.strain = 0.0 if self.h0 is None else (self.h0 - h) / self.h0
         while self.map_strains and self.strain >= self.map_strains[0]:
             self._damage_map(self.map_strains.pop(0))
@@ -118,15 +144,24 @@ class OedometerScene(Scene):
     def progress_text(self) -> str:
         return f"strain {self.strain:.3f} stress {self.stress / 1e6:.1f} MPa"
 
+    def final_strain(self, series: SeriesWriter) -> np.ndarray:
+        """Vertical strain of every record against the final zero-load height (the series column
+        holds the strain against the height known at that record; they differ only before the
+        packing is loaded)."""
+        h = series.array("wall_height")
+        if self.h0 is None:
+            return np.zeros_like(h)
+        return np.maximum(0.0, (self.h0 - h) / self.h0)
+
     def summary(self, series: SeriesWriter) -> dict:
-        strain, stress, dmg = series.array("vertical_strain"), series.array("vertical_stress"), series.array("damage")
+        strain, stress, dmg = self.final_strain(series), series.array("vertical_stress"), series.array("damage")
         at = {}
         for s in (0.01, 0.02, 0.03, 0.04, 0.05, 0.06):
             if len(strain) and strain.max() >= s:
                 k = int(np.argmax(strain >= s))
                 at[f"stress_at_{s:.2f}_pa"] = float(stress[k])
                 at[f"damage_at_{s:.2f}"] = float(dmg[k])
-        return dict(zero_load_height_m=self.h0, final_strain=self.strain, final_stress_pa=self.stress,
+        return dict(zero_load_height_m=self.h0, zero_load_confirmed=self.loaded, final_strain=self.strain, final_stress_pa=self.stress,
                     final_damage=float(dmg[-1]) if len(dmg) else 0.0, n_grains=self.sample.n_grains,
                     n_subgrains=self.model.n_dynamic, n_bonds=self.model.n_bonds, dt_s=self.sim.dt,
                     solid_fraction=self.sample.solid_fraction, **at)
@@ -134,7 +169,7 @@ class OedometerScene(Scene):
     def plots(self, run_dir: Path, series: SeriesWriter) -> None:
         from gouge_warp.io.plots import plot_bodies, plot_curves
 
-        strain = series.array("vertical_strain")
+        strain = self.final_strain(series)
         plot_curves(run_dir / "stress_strain.png", strain, {"vertical stress (MPa)": series.array("vertical_stress") / 1e6},
                     xlabel="vertical strain", title=f"oedometer, {self.sample.n_grains} grains")
         plot_curves(run_dir / "damage_strain.png", strain, {"damage": series.array("damage")},

@@ -66,6 +66,44 @@ def test_resume_continues_identically(tmp_path, monkeypatch):
     assert sa["diametral_strength_pa"] == sb["diametral_strength_pa"]
 
 
+def test_wall_time_limit_stops_cleanly_and_resume_finishes(tmp_path):
+    """max_wall_time_s ends an invocation with a checkpoint and no summary; resuming (twice, the
+    limit changed on the command line the second time) finishes the same series as one run."""
+    full = tmp_path / "full"
+    micro().run(full, progress=False)
+    cut = tmp_path / "cut"
+    stopped = micro(max_wall_time_s=1e-6).run(cut, progress=False)  # stops after the first record
+    assert stopped["stopped"] is True and stopped["run_segments"] == 1
+    assert not (cut / "summary.json").exists()
+    assert list((cut / "checkpoints").glob("*")), "the stop must leave a checkpoint"
+    assert "gouge-warp resume" in (cut / "run.log").read_text()
+    assert resume_run(cut, progress=False) == 0  # the saved limit applies again: one more record
+    assert not (cut / "summary.json").exists()
+    assert resume_run(cut, progress=False, overrides={"max_wall_time_s": None}) == 0
+    summary = json.loads((cut / "summary.json").read_text())
+    assert summary["run_segments"] == 3
+    a = np.loadtxt(full / "series.csv", delimiter=",", skiprows=1)
+    b = np.loadtxt(cut / "series.csv", delimiter=",", skiprows=1)
+    assert np.array_equal(a, b, equal_nan=True)
+
+
+def test_bad_input_resume_refuses_physics_overrides(tmp_path):
+    cut = tmp_path / "cut"
+    micro(max_wall_time_s=1e-6).run(cut, progress=False)
+    with pytest.raises(ValueError, match="resume can change only max_wall_time_s"):
+        resume_run(cut, progress=False, overrides={"k_n": 1e15})
+
+
+def test_vtk_off_writes_hdf5_snapshots_only(tmp_path):
+    import h5py
+
+    out = tmp_path / "run"
+    micro(vtk=False).run(out, progress=False)
+    assert not (out / "snapshots.pvd").exists() and not (out / "vtk").exists()
+    with h5py.File(out / "run.h5", "r") as f:
+        assert f["particles/bodies/position/value"].shape[0] >= 2
+
+
 def test_resume_of_finished_run_is_a_noop(tmp_path, capsys):
     out = tmp_path / "run"
     micro().run(out, progress=False)
