@@ -48,14 +48,18 @@ def variants(scene: str) -> tuple[dict, list[tuple[str, str, dict]]]:
         ]
         return ref, fast
     if scene == "shear":
+        # One axis at a time away from the preset's defaults (dt_safety 0.7, V3 0.2 m/s, float64):
+        # a shear run costs ~10 CPU minutes, the reference ~5x that, so the variants are not also
+        # run at the reference's dt and velocity (the Brazilian ones are: a tiny disc is cheap).
         ref = dict(dt_safety=0.25, shear_velocity=0.1, precision="float64")
         fast = [
             ("default", "none", dict()),
-            ("dt_safety=1.0", "dt_safety", dict(dt_safety=1.0, shear_velocity=0.1)),
-            ("float32", "precision", dict(precision="float32", dt_safety=0.25, shear_velocity=0.1)),
-            ("V3=0.2", "loading_rate", dict(shear_velocity=0.2, dt_safety=0.25)),
-            ("V3=1.0", "loading_rate", dict(shear_velocity=1.0, dt_safety=0.25)),
-            ("skin x3", "skin", dict(skin_factor=3.0, dt_safety=0.25, shear_velocity=0.1)),
+            ("dt_safety=1.0", "dt_safety", dict(dt_safety=1.0)),
+            ("float32", "precision", dict(precision="float32")),
+            ("V3=0.5", "loading_rate", dict(shear_velocity=0.5)),
+            ("V3=1.0", "loading_rate", dict(shear_velocity=1.0)),
+            ("skin x3", "skin", dict(skin_factor=3.0)),
+            ("d x2", "resolution", dict(subgrain_factor=2.0)),
         ]
         return ref, fast
     raise ValueError(f"scene must be brazilian or shear, got {scene!r}")
@@ -108,7 +112,17 @@ def brazilian_errors(ref_sum, ref_run, s, run) -> dict:
 
 
 def shear_errors(ref_sum, ref_run, s, run) -> dict:
-    return dict(err_peak_friction=rel(s.get("peak_friction", np.nan), ref_sum.get("peak_friction", np.nan)),
+    rs, cs = series(ref_run), series(run)
+    curve = {}
+    for name in ("friction", "compaction"):
+        r_on = rs["phase"] == 3  # the shear phase (index in ShearScene.PHASES)
+        c_on = cs["phase"] == 3
+        d_end = min(rs["shear_displacement"][r_on].max(), cs["shear_displacement"][c_on].max())
+        grid = np.linspace(0.02 * d_end, d_end, 200)
+        r = np.interp(grid, rs["shear_displacement"][r_on], rs[name][r_on])
+        c = np.interp(grid, cs["shear_displacement"][c_on], cs[name][c_on])
+        curve[f"err_{name}_curve_l2"] = float(np.linalg.norm(c - r) / max(np.linalg.norm(r), 1e-300))
+    return curve | dict(err_peak_friction=rel(s.get("peak_friction", np.nan), ref_sum.get("peak_friction", np.nan)),
                 err_steady_friction=rel(s.get("steady_friction", np.nan), ref_sum.get("steady_friction", np.nan)),
                 err_final_damage=abs(s.get("final_damage", np.nan) - ref_sum.get("final_damage", np.nan)))
 
@@ -143,6 +157,9 @@ def main(argv=None) -> int:
     p.add_argument("--work", default="runs/speed_vs_error")
     p.add_argument("--only", nargs="*", default=None, help="variant names to run (default: all)")
     p.add_argument("--no-save", action="store_true")
+    p.add_argument("--runs-only", action="store_true",
+                   help="only run the --only variants (no reference, no errors): to spread cases over processes; "
+                        "a later full call reuses the runs in --work")
     a = p.parse_args(argv)
     from gouge_warp.cli import scene_class
 
@@ -151,6 +168,13 @@ def main(argv=None) -> int:
     device = resolve_device(a.device)
     work = Path(a.work) / f"{a.scene}-{preset}-{device.replace(':', '')}"
     ref_over, fast = variants(a.scene)
+    if a.runs_only:
+        for name, _, over in fast:
+            if a.only is None or name in a.only:
+                run_case(cls, preset, device, over, work / name.replace("=", "_").replace(" ", "_"))
+        if a.only is not None and "reference" in a.only:
+            run_case(cls, preset, device, ref_over, work / "reference")
+        return 0
     ref_sum, ref_run = run_case(cls, preset, device, ref_over, work / "reference")
     errors = brazilian_errors if a.scene == "brazilian" else shear_errors
     records = []

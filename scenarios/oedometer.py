@@ -120,7 +120,7 @@ class OedometerScene(Scene):
             else:  # a touch, not a load: start again
                 self.h0, self.above = None, 0
         self.strain = 0.0 if self.h0 is None else (self.h0 - h) / self.h0
-        while self.map_strains and self.strain >= self.map_strains[0]:
+        while self.loaded and self.map_strains and self.strain >= self.map_strains[0]:
             self._damage_map(self.map_strains.pop(0))
         broken = self.broken_bonds()
         ke = self.kinetic_energy()
@@ -136,7 +136,7 @@ class OedometerScene(Scene):
 
     def done(self) -> bool:
         # safety net: the wall never travels more than the box height
-        return self.strain >= self.config["max_strain"] or self._wall_height() < 0.2 * self.L
+        return (self.loaded and self.strain >= self.config["max_strain"]) or self._wall_height() < 0.2 * self.L
 
     def progress_fraction(self) -> float:
         return min(1.0, self.strain / self.config["max_strain"])

@@ -12,6 +12,11 @@ Study file::
     [tie]             # optional: parameters that follow a varied one, e.g. t_bond = c_bond
     t_bond = "c_bond"
 
+``vary.preset`` runs each case from another preset of the scene (the oedometer's system sizes
+are presets: reference, grains20, grains40). ``plot.x`` may name a summary value (n_grains).
+An oedometer study plots the vertical stress and the damage at fixed strains across the sweep
+(``plot.strains``, default 0.02, 0.04, 0.06) and overlays every case's curves.
+
 Cases run one after the other (a later issue spreads them over a cluster); a case whose run
 folder already holds a summary.json is not run again, so an interrupted sweep resumes.
 """
@@ -66,15 +71,19 @@ def run_sweep(path: Path, out: Path, device: str | None = None, quiet: bool = Fa
     cls = scene_class(study["scene"])
     names = list(study["vary"])
     all_cases = cases(study)
+    def configure(case):
+        over = {k: v for k, v in case.items() if k != "preset"} | ({"device": device} if device else {})
+        return cls.configure(case.get("preset", study.get("preset")), None, over)
+
     for case in all_cases:  # validate every case before running any
-        cls.configure(study.get("preset"), None, case | ({"device": device} if device else {}))
+        configure(case)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
     for i, case in enumerate(all_cases):
         run_dir = out / f"case_{i:03d}_{case_name(case, names)}"
         summary_file = run_dir / "summary.json"
         if not summary_file.exists():
-            cfg = cls.configure(study.get("preset"), None, case | ({"device": device} if device else {}))
+            cfg = configure(case)
             print(f"[{i + 1}/{len(all_cases)}] {run_dir.name}", flush=True)
             cls(cfg).run(run_dir, progress=False if quiet else None)
         summary = json.loads(summary_file.read_text())
@@ -87,6 +96,8 @@ def run_sweep(path: Path, out: Path, device: str | None = None, quiet: bool = Fa
         w.writeheader()
         w.writerows(rows)
     plot_study(study, rows, out)
+    if study["scene"] == "oedometer":
+        plot_oedometer_study(study, rows, out)
     print(f"summary table: {table}")
     return table
 
@@ -116,6 +127,58 @@ def plot_study(study: dict, rows: list[dict], out: Path) -> None:
     fig.suptitle(study.get("title", ""))
     fig.tight_layout()
     fig.savefig(out / "study.png")
+    plt.close(fig)
+
+
+def plot_oedometer_study(study: dict, rows: list[dict], out: Path) -> None:
+    """Vertical stress and damage at fixed strains against the swept value (study_strains.png),
+    and every case's stress- and damage-strain curves on one figure (study_curves.png)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    spec = study.get("plot", {})
+    x = spec.get("x", next(n for n in study["vary"] if n != "seed"))
+    strains = spec.get("strains", [0.02, 0.04, 0.06])
+    xs = np.array([float(r[x]) for r in rows])
+    order = np.argsort(xs)
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4), dpi=120)
+    for e in strains:
+        st = np.array([r.get(f"stress_at_{e:.2f}_pa", np.nan) for r in rows], float) / 1e6
+        dm = np.array([r.get(f"damage_at_{e:.2f}", np.nan) for r in rows], float)
+        a1.plot(xs[order], st[order], "o-", label=f"strain {e:g}")
+        a2.plot(xs[order], dm[order], "o-", label=f"strain {e:g}")
+    for ax, name in ((a1, "vertical stress (MPa)"), (a2, "damage")):
+        ax.set_xlabel(x)
+        ax.set_ylabel(name)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        if np.all(xs > 0) and xs.max() / xs.min() > 8:
+            ax.set_xscale("log")
+    fig.suptitle(study.get("title", ""))
+    fig.tight_layout()
+    fig.savefig(out / "study_strains.png")
+    plt.close(fig)
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4), dpi=120)
+    for r in rows:
+        run = out / r["case"]
+        data = np.genfromtxt(run / "series.csv", delimiter=",", names=True)
+        h0 = r.get("zero_load_height_m")
+        if not h0:
+            continue
+        strain = np.maximum(0.0, (h0 - data["wall_height"]) / h0)
+        label = f"{x} = {float(r[x]):g}"
+        a1.plot(strain, data["vertical_stress"] / 1e6, label=label)
+        a2.plot(strain, data["damage"], label=label)
+    for ax, name in ((a1, "vertical stress (MPa)"), (a2, "damage")):
+        ax.set_xlabel("vertical strain")
+        ax.set_ylabel(name)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(study.get("title", ""))
+    fig.tight_layout()
+    fig.savefig(out / "study_curves.png")
     plt.close(fig)
 
 

@@ -111,3 +111,39 @@ def test_resume_of_finished_run_is_a_noop(tmp_path, capsys):
     assert resume_run(out, progress=False) == 0
     assert "already finished" in capsys.readouterr().out
     assert (out / "series.csv").read_text() == before
+
+
+def test_oedometer_sweep_table_and_plots(tmp_path):
+    """A two-case study of the oedometer, one case from another preset: the table has one row per
+    case with the stress at the fixed strains, and the fixed-strain and curve figures exist."""
+    from gouge_warp.scenarios.sweep import run_sweep
+
+    study = tmp_path / "study.toml"
+    study.write_text('''scene = "oedometer"
+preset = "small"
+title = "micro"
+plot = { x = "c_bond", strains = [0.005, 0.01] }
+[base]
+snapshot_every = 0
+vtk = false
+n_grains = 2
+box_size = 40e-6
+grain_diameter = 18e-6
+max_strain = 0.01
+wall_velocity = 2.0
+approach_velocity = 2.0
+map_strains = "0.01"
+[vary]
+c_bond = [100e6, 300e6]
+[tie]
+t_bond = "c_bond"
+''')
+    table = run_sweep(study, tmp_path / "out", device="cpu", quiet=True)
+    import csv
+
+    rows = list(csv.DictReader(open(table)))
+    assert [float(r["c_bond"]) for r in rows] == [100e6, 300e6]
+    assert all(r["zero_load_confirmed"] == "True" for r in rows)
+    assert all(float(r["final_strain"]) >= 0.01 for r in rows)
+    for name in ("study.png", "study_strains.png", "study_curves.png"):
+        assert (tmp_path / "out" / name).exists(), name

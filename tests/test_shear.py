@@ -85,3 +85,52 @@ def test_teeth_no_tunnelling_at_reference_velocity(tmp_path, device):
     scene.run(tmp_path / "teeth", progress=False)
     deepest = -float(scene.state.min_gap.numpy()[0])
     assert deepest < 0.05 * cfg["subgrain_size"]
+
+
+def hexagon(cx, cy, r, angle):
+    a = angle + np.arange(6) * np.pi / 3
+    return np.stack([cx + r * np.cos(a), cy + r * np.sin(a)], axis=1)
+
+
+class PackingScene(ShearScene):
+    """An elastic packing: 32 rigid hexagons (unbreakable, no bonds) on a 8 x 4 grid with random
+    orientations between flat periodic walls."""
+
+    R = 20e-6
+
+    def make_sample(self):
+        rng = np.random.default_rng(3)
+        pitch, nx, ny = 2.2 * self.R, 8, 4
+        period, height = nx * pitch, ny * pitch
+        polys = [hexagon((i + 0.5) * pitch, (j + 0.5) * pitch, self.R, rng.uniform(0, np.pi / 3))
+                 for j in range(ny) for i in range(nx)]
+        return Sample(
+            polygons=polys, grain_id=np.arange(len(polys), dtype=np.int32), bonds=np.zeros((0, 2), np.int32),
+            bond_length=np.zeros(0), grain_outlines=polys,
+            domain=dict(x0=0.0, x1=period, y0=0.0, y1=height, periodic_x=True),
+            walls={"bottom_block": box(0.0, -50e-6, period, 0.0), "top_block": box(0.0, height + 1e-6, period, height + 50e-6)},
+            solid_fraction=len(polys) * 1.5 * np.sqrt(3) * self.R**2 / (period * height),
+            info={"layer": {"layer_thickness": height}})
+
+
+def test_servo_holds_sigma_n_on_an_elastic_packing(tmp_path, device):
+    """Multi-body contacts under the servo (the block slider has one face): sigma_N settles within
+    the stated tolerance (servo_tolerance, 5 %) before shear, holds it on average while the packing
+    shears and rearranges, and its RMS tracking error stays within 5 %."""
+    target = 5e6
+    cfg = PackingScene.configure("reference", None, dict(
+        device=device, period_length=8 * 2.2 * PackingScene.R, block_thickness=50e-6, normal_stress=target,
+        k_n=2e13, k_t=2e13, mu_p=0.5, shear_velocity=0.2, shear_displacement=15e-6, record_displacement=0.25e-6,
+        approach_velocity=0.5, ramp_time=1e-5, hold_window=3e-6, max_hold_time=5e-5, map_displacements="",
+        d50=2 * PackingScene.R, snapshot_every=0))
+    scene = PackingScene(cfg)
+    summary = scene.run(tmp_path / "packing", progress=False)
+    data = np.genfromtxt(tmp_path / "packing" / "series.csv", delimiter=",", names=True)
+    hold = data["phase"] == ShearScene.PHASES.index("hold")
+    shear = data["phase"] == ShearScene.PHASES.index("shear")
+    assert hold.sum() > 3 and shear.sum() > 20
+    first_shear = np.argmax(shear)
+    assert abs(data["normal_stress"][first_shear - 1] - target) <= 0.05 * target  # settled when the hold ended
+    assert abs(np.mean(data["normal_stress"][shear]) - target) <= 0.02 * target  # no drift under shear
+    assert summary["servo_rms_error_relative"] < 0.05
+    assert summary["steady_friction"] > 0.05  # the packing does resist shear (not a free slip)
