@@ -12,12 +12,15 @@
 set -u
 export PYTHONUNBUFFERED=1 MPLBACKEND=Agg GOUGE_WARP_COMMIT=${GOUGE_WARP_COMMIT:-unknown}
 OUT=${OUT:-/tmp/out}
+LOGS=/tmp/logs   # gathered into $OUT/logs.tgz by pack (at most 8 files come back)
 RUNS=/tmp/runs
-REF_WALL=${REF_WALL:-1150}   # wall-time limit of each reference run, s (they stop cleanly, resumable)
-mkdir -p "$OUT" "$RUNS"
+REF_WALL=${REF_WALL:-1150}  # wall-time limit of each reference run, s (they stop cleanly, resumable)
+DEV=${DEV:-cuda}            # DEV=cpu SKIP_SETUP=1 MAIN_END=60 REF_WALL=20 TP_N=200: a dry run here
+TP_N=${TP_N:-1000 16000 64000}
+mkdir -p "$OUT" "$RUNS" "$LOGS"
 t_call=$(date +%s)
 elapsed() { echo $(( $(date +%s) - t_call )); }
-env_on() { export PYTHONPATH=/tmp/pkg:/tmp/gpusite; }
+env_on() { export PYTHONPATH=/tmp/pkg:/tmp/gpusite${PYTHONPATH:+:$PYTHONPATH}; }
 
 setup() {
   cat /tmp/wparts/part_* .gpu/b/part_* > /tmp/warp.tar.xz || return 1
@@ -42,57 +45,63 @@ progress() {
     state=running; [ -f "$r/summary.json" ] && state=finished
     grep -q "stopped at the wall-time limit" "$r/run.log" 2>/dev/null && [ ! -f "$r/summary.json" ] && state=stopped
     echo "$(basename "$r"): $state, $n records, last: $(tail -n 1 "$r/series.csv" | cut -c1-200)"
-  done | tee "$OUT/progress.txt"
+  done | tee "$LOGS/progress.txt"
 }
 
-pack() {  # every run folder without its checkpoints, one archive each (at most 8 files come back)
+pack() {  # every run folder without its checkpoints, one archive each, and one of the logs
   for r in "$RUNS"/*/; do
     name=$(basename "$r")
     tar -czf "$OUT/$name.tgz" -C "$RUNS" --exclude=checkpoints "$name" 2>/dev/null
   done
-  cp benchmarks/results/throughput.json "$OUT/" 2>/dev/null
-  cp benchmarks/results/restart_tolerance.json "$OUT/" 2>/dev/null
+  for f in throughput restart_tolerance speed_vs_error; do
+    cp "benchmarks/results/$f.json" "$LOGS/" 2>/dev/null
+  done
+  cp "$RUNS"/*.log "$RUNS"/*.out benchmarks/results/speed_vs_error_brazilian.png "$LOGS/" 2>/dev/null
+  tar -czf "$OUT/logs.tgz" -C /tmp logs
   ls -la "$OUT"
 }
 
 wait_until() {  # $1: seconds since the call started; returns early once no reference run is running
   while [ "$(elapsed)" -lt "$1" ]; do
-    if ! pgrep -f "gouge_warp run" >/dev/null && ! pgrep -f "gouge_warp resume" >/dev/null; then break; fi
+    if ! pgrep -f "gouge_warp run" >/dev/null && ! pgrep -f "speed_vs_error" >/dev/null; then break; fi
     sleep 10
   done
 }
 
 case "${1:-main}" in
   main)
-    nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$OUT/gpu.txt" 2>&1
-    setup > "$OUT/setup.log" 2>&1 || { cat "$OUT/setup.log"; exit 1; }
+    nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$LOGS/gpu.txt" 2>&1
+    [ -n "${SKIP_SETUP:-}" ] || setup > "$LOGS/setup.log" 2>&1 || { cat "$LOGS/setup.log"; exit 1; }
     install_tree && env_on
-    python3 -c "import warp as wp; wp.init(); print(wp.get_cuda_devices())" >> "$OUT/setup.log" 2>&1
+    python3 -c "import warp as wp; wp.init(); print(wp.get_cuda_devices())" >> "$LOGS/setup.log" 2>&1
     python3 -c "import gouge_warp.kernels, gouge_warp.scenarios.shear, matplotlib, tqdm, shapely, h5py" \
-      >> "$OUT/setup.log" 2>&1 || { cat "$OUT/setup.log"; exit 1; }
+      >> "$LOGS/setup.log" 2>&1 || { cat "$LOGS/setup.log"; exit 1; }
     echo "setup done at $(elapsed) s"
     # 1. the CUDA path, end to end (compiles the kernels for sm_90 on the way)
-    timeout 240 python3 -m gouge_warp run brazilian --device cuda --set vtk=false --out "$RUNS/brazilian-quick" \
-      --quiet > "$OUT/brazilian.log" 2>&1
+    timeout 240 python3 -m gouge_warp run brazilian --device $DEV --set vtk=false --out "$RUNS/brazilian-quick" \
+      --quiet > "$LOGS/brazilian.log" 2>&1
     rc=$?; echo "brazilian quick rc=$rc at $(elapsed) s"
-    if [ $rc -ne 0 ]; then tail -n 60 "$OUT/brazilian.log"; pack; exit 1; fi
+    if [ $rc -ne 0 ]; then tail -n 60 "$LOGS/brazilian.log"; pack; exit 1; fi
     # 2. throughput on the idle GPU (before anything else shares it)
-    timeout 200 python3 benchmarks/throughput.py --device cuda --n 1000 16000 64000 --periodic no --steps 2000 \
-      > "$OUT/throughput.log" 2>&1
-    echo "throughput rc=$? at $(elapsed) s"; grep "N=" "$OUT/throughput.log"
+    timeout 200 python3 benchmarks/throughput.py --device $DEV --n $TP_N --periodic no --steps 2000 \
+      > "$LOGS/throughput.log" 2>&1
+    echo "throughput rc=$? at $(elapsed) s"; grep "N=" "$LOGS/throughput.log"
     # 3. the reference runs, in the background
-    for scene in oedometer shear; do
-      setsid nohup python3 -m gouge_warp run $scene --device cuda --set vtk=false --set checkpoint_every_s=60 \
-        --set max_wall_time_s=$REF_WALL --out "$RUNS/$scene-reference" --quiet > "$RUNS/$scene.out" 2>&1 < /dev/null &
-    done
+    # (the shear reference alone; the oedometer reference, then the Brazilian speed-vs-error study on
+    # the reference disc, one after the other beside it)
+    ref() { echo "python3 -m gouge_warp run $1 --device $DEV --set vtk=false --set checkpoint_every_s=60" \
+      "--set max_wall_time_s=$REF_WALL --out $RUNS/$1-reference --quiet > $RUNS/$1.out 2>&1"; }
+    setsid nohup bash -c "$(ref shear)" < /dev/null > /dev/null 2>&1 &
+    setsid nohup bash -c "$(ref oedometer); python3 benchmarks/speed_vs_error.py --scene brazilian --preset quick \
+      --device $DEV --work $RUNS/sve > $RUNS/sve.log 2>&1; touch $RUNS/sve.done" < /dev/null > /dev/null 2>&1 &
     sleep 2; echo "reference runs started at $(elapsed) s"
     # 4. the CUDA half of the tests and the restart tolerance, beside them
-    GOUGE_WARP_TEST_DEVICES=cuda:0 timeout 180 python3 -m pytest -q -p no:cacheprovider -k cuda \
-      --continue-on-collection-errors tests/ > "$OUT/tests.log" 2>&1
-    echo "tests rc=$? at $(elapsed) s"; tail -n 15 "$OUT/tests.log"
-    timeout 120 python3 benchmarks/restart_tolerance.py --device cuda > "$OUT/restart.log" 2>&1
-    echo "restart tolerance rc=$? at $(elapsed) s"; tail -n 14 "$OUT/restart.log"
-    wait_until 560
+    GOUGE_WARP_TEST_DEVICES=$DEV timeout 180 python3 -m pytest -q -p no:cacheprovider -k cuda \
+      --continue-on-collection-errors tests/ > "$LOGS/tests.log" 2>&1
+    echo "tests rc=$? at $(elapsed) s"; tail -n 15 "$LOGS/tests.log"
+    timeout 120 python3 benchmarks/restart_tolerance.py --device $DEV > "$LOGS/restart.log" 2>&1
+    echo "restart tolerance rc=$? at $(elapsed) s"; tail -n 14 "$LOGS/restart.log"
+    wait_until "${MAIN_END:-560}"
     progress; pack ;;
   poll)
     env_on
