@@ -60,6 +60,9 @@ def variants(scene: str) -> tuple[dict, list[tuple[str, str, dict]]]:
             ("V3=1.0", "loading_rate", dict(shear_velocity=1.0)),
             ("skin x3", "skin", dict(skin_factor=3.0)),
             ("d x2", "resolution", dict(subgrain_factor=2.0)),
+            # how far a change that should not matter moves a 6-grain layer: the chaos floor
+            ("dt_safety=0.69", "perturbation", dict(dt_safety=0.69)),
+            ("V3=0.1", "loading_rate", dict(shear_velocity=0.1)),
         ]
         return ref, fast
     raise ValueError(f"scene must be brazilian or shear, got {scene!r}")
@@ -115,8 +118,9 @@ def shear_errors(ref_sum, ref_run, s, run) -> dict:
     rs, cs = series(ref_run), series(run)
     curve = {}
     for name in ("friction", "compaction"):
-        r_on = rs["phase"] == 3  # the shear phase (index in ShearScene.PHASES)
-        c_on = cs["phase"] == 3
+        # the shear phase (index in ShearScene.PHASES); friction is NaN where the block lost contact
+        r_on = (rs["phase"] == 3) & np.isfinite(rs[name])
+        c_on = (cs["phase"] == 3) & np.isfinite(cs[name])
         d_end = min(rs["shear_displacement"][r_on].max(), cs["shear_displacement"][c_on].max())
         grid = np.linspace(0.02 * d_end, d_end, 200)
         r = np.interp(grid, rs["shear_displacement"][r_on], rs[name][r_on])
@@ -125,6 +129,20 @@ def shear_errors(ref_sum, ref_run, s, run) -> dict:
     return curve | dict(err_peak_friction=rel(s.get("peak_friction", np.nan), ref_sum.get("peak_friction", np.nan)),
                 err_steady_friction=rel(s.get("steady_friction", np.nan), ref_sum.get("steady_friction", np.nan)),
                 err_final_damage=abs(s.get("final_damage", np.nan) - ref_sum.get("final_damage", np.nan)))
+
+
+def markdown_table(records: list[dict], ref_steps: int) -> str:
+    """The table of docs/speed_vs_error.md: errors in % (damage: absolute difference)."""
+    errs = [k for k in records[0] if k.startswith("err_")]
+    head = ["variant", "axis", "steps", "step ratio", "wall time (s)", "speed-up (wall)"] + [
+        k[4:].replace("_", " ") + ("" if "damage" in k else " %") for k in errs]
+    lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+    for r in records:
+        cells = [r["variant"], r["axis"], str(r["steps"]), f"{ref_steps / r['steps']:.1f}", f"{r['wall_time_s']:.0f}",
+                 f"{r['speedup_vs_reference']:.1f}"]
+        cells += [f"{r[k]:.3f}" if "damage" in k else f"{100 * r[k]:.2f}" for k in errs]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
 
 
 def pareto_plot(records: list[dict], path: Path, scene: str) -> None:
@@ -188,10 +206,17 @@ def main(argv=None) -> int:
             reference_wall_time_s=ref_sum["wall_time_s"], speedup_vs_reference=ref_sum["wall_time_s"] / s["wall_time_s"],
             subgrain_steps_per_s=s["n_subgrains"] * s["steps"] / s["wall_time_s"],
             precision=over.get("precision", "float64")) | errors(ref_sum, ref_run, s, run)
+        rec["reference_steps"] = ref_sum["steps"]
         records.append(rec)
         print(json.dumps({k: v for k, v in rec.items() if k.startswith(("variant", "speedup", "err"))}), flush=True)
+    if records:
+        table = markdown_table(records, ref_sum["steps"])
+        print(table)
     if not a.no_save and records:
         append_records("speed_vs_error", records)
+        (RESULTS / f"speed_vs_error_{a.scene}.md").write_text(
+            f"{records[0]['device']}, commit {records[0]['commit']}, reference {ref_sum['steps']} steps in "
+            f"{ref_sum['wall_time_s']:.0f} s\n\n" + table)
         pareto_plot(records, RESULTS / f"speed_vs_error_{a.scene}.png", a.scene)
     return 0
 

@@ -1,15 +1,19 @@
 """Oedometric test: breakable angular grains in a rigid box, compressed by the top wall
 (SCENARIOS.md B).
 
-The bottom and side walls are fixed; the top wall moves down at ``approach_velocity`` until it
-first touches a grain (no grain feels the wall before, so its speed there is no physics, only
-cost: the loose packing leaves ~25 % of the box above the grains), then at ``wall_velocity``. The
-vertical stress is the resisting force on the top wall over the box width (Pa). The vertical
-strain is measured from the *zero-load height*: the top wall's height at the start of the first
-stretch of records over which the vertical stress stays above ``contact_stress`` for
-``load_confirm_strain`` of wall travel. A single touch does not count: a wall at V2 that meets
-a free grain gives a stress spike of tens of MPa for a few steps, after which the grain flies
-off and the stress is zero again, so "first exceeds" would measure from the loose top surface.
+The bottom and side walls are fixed; the top wall moves down. The vertical stress is the
+resisting force on the top wall over the box width (Pa). The vertical strain is measured from
+the *zero-load height* h0: the wall's height at the start of the stretch of records over which
+the vertical stress has stayed above ``contact_stress``, once that stretch is longer than
+``load_confirm_strain`` of wall travel ("loaded"). Until then, and again if the stress falls
+back below ``contact_stress`` (the packing collapsed and rearranged), h0 is searched anew and
+the wall moves at ``approach_velocity``; while loaded it moves at ``wall_velocity`` (V2).
+
+Why not "the height where the stress first exceeds contact_stress": the reference packing (10
+grains in the box, solid fraction 0.48) touches the lid from the start and must compact by about
+a third before it jams; on the way it jams and unjams (2 MPa over 1 um of travel, then zero),
+and a wall meeting a free grain gives spikes of tens of MPa for a few steps. Measured from the
+first touch, 6 % of strain ends before the grains are loaded (0.2 MPa, no damage, coarse preset).
 The run stops at ``max_strain``. Damage maps are drawn at ``map_strains``.
 """
 
@@ -37,10 +41,10 @@ class OedometerScene(Scene):
         Param("grain_diameter", 25e-6, "m", 0, None, "median equivalent grain diameter"),
         Param("subgrain_size", 2e-6, "m", 0, None, "mean subgrain diameter"),
         Param("wall_velocity", 0.05, "m/s", 0, 100, "velocity of the top wall (V2)"),
-        Param("approach_velocity", 0.5, "m/s", 0, 100, "top wall velocity until it first touches a grain"),
+        Param("approach_velocity", 0.5, "m/s", 0, 100, "top wall velocity while the packing carries no load"),
         Param("max_strain", 0.06, "-", 0, 0.5, "stop at this vertical strain"),
         Param("record_strain", 5e-5, "-", 0, 0.01, "vertical strain between records"),
-        Param("contact_stress", 0.1e6, "Pa", 0, None, "vertical stress that defines the zero-load height"),
+        Param("contact_stress", 1e6, "Pa", 0, None, "vertical stress that defines the zero-load height"),
         Param("load_confirm_strain", 1e-3, "-", 0, 0.1, "wall travel (fraction of the box) over which the stress "
               "must stay above contact_stress to fix the zero-load height"),
         Param("map_strains", "0.02,0.04,0.06", kind=str, doc="comma-separated strains of the damage maps"),
@@ -50,11 +54,14 @@ class OedometerScene(Scene):
         "reference": dict(),
         "small": dict(n_grains=4, box_size=60e-6, grain_diameter=25e-6, subgrain_size=5e-6, wall_velocity=0.5,
                       max_strain=0.04, map_strains="0.02,0.04"),
+        # the reference box and grains at twice the subgrain size and ten times V2: a CPU stand-in
+        # (~380 subgrains, minutes) for the reference's curve, not the reference
+        "coarse": dict(subgrain_size=4e-6, wall_velocity=0.5, approach_velocity=0.5),
         "grains20": dict(n_grains=20, box_size=150e-6),
         "grains40": dict(n_grains=40, box_size=200e-6),
     }
     default_preset = "reference"
-    persist = ("h0", "strain", "stress", "map_strains", "approaching", "loaded", "above")
+    persist = ("h0", "strain", "stress", "map_strains", "loaded", "above")
     series_columns = {"time": "s", "wall_height": "m", "vertical_strain": "-", "vertical_stress": "Pa",
                       "damage": "-", "broken_bonds": "-", "kinetic_energy": "J/m"}
 
@@ -74,9 +81,8 @@ class OedometerScene(Scene):
         self.bottom = b.add_wall(_box(-t, -t, L + t, 0.0), name="bottom wall")
         self.left = b.add_wall(_box(-t, 0.0, 0.0, L + t), name="left wall")
         self.right = b.add_wall(_box(L, 0.0, L + t, L + t), name="right wall")
-        self.approaching = c["approach_velocity"] > c["wall_velocity"]
-        v = c["approach_velocity"] if self.approaching else c["wall_velocity"]
-        self.top = b.add_wall(_box(0.0, L, L, L + t), motion="velocity", velocity=(0.0, -v), name="top wall")
+        self.top = b.add_wall(_box(0.0, L, L, L + t), motion="velocity", velocity=(0.0, -max(
+            c["approach_velocity"], c["wall_velocity"])), name="top wall")
         b.set_domain(-t, -t, L + t, L + t)
         self.finalize(b)
         self.L = L
@@ -91,6 +97,14 @@ class OedometerScene(Scene):
             self.map_strains = sorted(float(s) for s in str(c["map_strains"]).split(",") if s.strip())
         except ValueError:
             raise ValueError(f"map_strains must be comma-separated numbers, got {c['map_strains']!r}") from None
+        self._maps_all = list(self.map_strains)
+
+    def _set_wall_speed(self) -> None:
+        """V2 while the packing carries load, approach_velocity (if faster) while it does not."""
+        c = self.config
+        v = c["wall_velocity"] if self.loaded else max(c["approach_velocity"], c["wall_velocity"])
+        self.control.set_wall_velocity(self.top, 0.0, -v, 0.0)
+        self.control.push()
 
     def next_chunk(self) -> int:
         return self.steps_per_record
@@ -103,22 +117,23 @@ class OedometerScene(Scene):
         f = self.state.body_f_last.numpy()
         h = self._wall_height()
         self.stress = float(f[self.top, 1]) / self.L
-        if self.approaching and f[self.top, 1] != 0.0:  # first touch: from here on the wall moves at V2
-            self.approaching = False
-            self.control.set_wall_velocity(self.top, 0.0, -self.config["wall_velocity"], 0.0)
-            self.control.push()
-            self.log.info("top wall touched the grains at height %.4g m (t = %.4g s); now at V2 = %g m/s",
-                          h, self.steps * self.sim.dt, self.config["wall_velocity"])
-        if not self.loaded:
-            if self.stress > self.config["contact_stress"]:
-                self.h0 = h if self.h0 is None else self.h0
-                self.above += 1
-                self.loaded = self.above >= self.confirm_records
-                if self.loaded:
-                    self.log.info("zero-load height %.6g m (stress above %g Pa over %d records)", self.h0,
-                                  self.config["contact_stress"], self.above)
-            else:  # a touch, not a load: start again
-                self.h0, self.above = None, 0
+        if self.stress > self.config["contact_stress"]:
+            self.h0 = h if self.h0 is None else self.h0
+            self.above += 1
+            if not self.loaded and self.above >= self.confirm_records:
+                self.loaded = True
+                self.log.info("loaded: zero-load height %.6g m (stress above %g Pa over %d records); the wall "
+                              "now moves at V2 = %g m/s", self.h0, self.config["contact_stress"], self.above,
+                              self.config["wall_velocity"])
+                self._set_wall_speed()
+        else:  # not (or no longer) carrying load: the zero-load height is still ahead
+            if self.loaded:
+                self.log.info("unloaded at wall height %.6g m (stress %.3g Pa): the packing collapsed, the "
+                              "zero-load height is searched again", h, self.stress)
+                self.loaded = False
+                self.map_strains = list(self._maps_all)
+                self._set_wall_speed()
+            self.h0, self.above = None, 0
         self.strain = 0.0 if self.h0 is None else (self.h0 - h) / self.h0
         while self.loaded and self.map_strains and self.strain >= self.map_strains[0]:
             self._damage_map(self.map_strains.pop(0))
