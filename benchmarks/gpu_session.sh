@@ -17,6 +17,8 @@ RUNS=/tmp/runs
 REF_WALL=${REF_WALL:-1150}  # wall-time limit of each reference run, s (they stop cleanly, resumable)
 DEV=${DEV:-cuda}            # DEV=cpu SKIP_SETUP=1 MAIN_END=60 REF_WALL=20 TP_N=200: a dry run here
 TP_N=${TP_N:-1000 16000 64000}
+TESTS_T=${TESTS_T:-180}      # time limits of the CUDA tests and the restart check, s
+RESTART_T=${RESTART_T:-120}  # (REF_WALL=0 skips the reference runs: a short lease)
 mkdir -p "$OUT" "$RUNS" "$LOGS"
 t_call=$(date +%s)
 elapsed() { echo $(( $(date +%s) - t_call )); }
@@ -91,15 +93,15 @@ case "${1:-main}" in
     # the reference disc, one after the other beside it)
     ref() { echo "python3 -m gouge_warp run $1 --device $DEV --set vtk=false --set checkpoint_every_s=60" \
       "--set max_wall_time_s=$REF_WALL --out $RUNS/$1-reference --quiet > $RUNS/$1.out 2>&1"; }
-    setsid nohup bash -c "$(ref shear)" < /dev/null > /dev/null 2>&1 &
-    setsid nohup bash -c "$(ref oedometer); python3 benchmarks/speed_vs_error.py --scene brazilian --preset quick \
+    [ "$REF_WALL" -gt 0 ] && setsid nohup bash -c "$(ref shear)" < /dev/null > /dev/null 2>&1 &
+    [ "$REF_WALL" -gt 0 ] && setsid nohup bash -c "$(ref oedometer); python3 benchmarks/speed_vs_error.py --scene brazilian --preset quick \
       --device $DEV --work $RUNS/sve > $RUNS/sve.log 2>&1; touch $RUNS/sve.done" < /dev/null > /dev/null 2>&1 &
     sleep 2; echo "reference runs started at $(elapsed) s"
     # 4. the CUDA half of the tests and the restart tolerance, beside them
-    GOUGE_WARP_TEST_DEVICES=$DEV timeout 180 python3 -m pytest -q -p no:cacheprovider -k cuda \
+    GOUGE_WARP_TEST_DEVICES=$DEV timeout $TESTS_T python3 -m pytest -q -p no:cacheprovider -k cuda \
       --continue-on-collection-errors tests/ > "$LOGS/tests.log" 2>&1
     echo "tests rc=$? at $(elapsed) s"; tail -n 15 "$LOGS/tests.log"
-    timeout 120 python3 benchmarks/restart_tolerance.py --device $DEV > "$LOGS/restart.log" 2>&1
+    timeout $RESTART_T python3 benchmarks/restart_tolerance.py --device $DEV > "$LOGS/restart.log" 2>&1
     echo "restart tolerance rc=$? at $(elapsed) s"; tail -n 14 "$LOGS/restart.log"
     wait_until "${MAIN_END:-560}"
     progress; pack ;;

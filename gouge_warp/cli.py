@@ -72,7 +72,7 @@ def cmd_resume(args) -> int:
 def cmd_sweep(args) -> int:
     from gouge_warp.scenarios.sweep import run_sweep
 
-    run_sweep(Path(args.file), Path(args.out), device=args.device, quiet=args.quiet)
+    run_sweep(Path(args.file), Path(args.out), device=args.device, quiet=args.quiet, preset=args.preset)
     return 0
 
 
@@ -96,6 +96,8 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("file")
     w.add_argument("--out", required=True)
     w.add_argument("--device", default=None)
+    w.add_argument("--preset", default=None, help="run the study from this preset instead of the file's "
+                   "(e.g. small, to try a study on the CPU)")
     w.add_argument("--quiet", action="store_true")
     w.set_defaults(func=cmd_sweep)
     try:

@@ -162,17 +162,17 @@ class OedometerScene(Scene):
     def final_strain(self, series: SeriesWriter) -> np.ndarray:
         """Vertical strain of every record against the final zero-load height (the series column
         holds the strain against the height known at that record; they differ only before the
-        packing is loaded)."""
+        packing is loaded); NaN before the zero-load height, so that plots start there."""
         h = series.array("wall_height")
         if self.h0 is None:
-            return np.zeros_like(h)
-        return np.maximum(0.0, (self.h0 - h) / self.h0)
+            return np.full_like(h, np.nan)
+        return np.where(h <= self.h0, (self.h0 - h) / self.h0, np.nan)  # NaN: before the zero-load height
 
     def summary(self, series: SeriesWriter) -> dict:
         strain, stress, dmg = self.final_strain(series), series.array("vertical_stress"), series.array("damage")
         at = {}
         for s in (0.01, 0.02, 0.03, 0.04, 0.05, 0.06):
-            if len(strain) and strain.max() >= s:
+            if np.any(strain >= s):  # NaN (before the zero-load height) compares False
                 k = int(np.argmax(strain >= s))
                 at[f"stress_at_{s:.2f}_pa"] = float(stress[k])
                 at[f"damage_at_{s:.2f}"] = float(dmg[k])

@@ -64,10 +64,13 @@ def case_name(case: dict, names: list[str]) -> str:
     return "_".join(f"{n}={case[n]:g}" if isinstance(case[n], float) else f"{n}={case[n]}" for n in names)
 
 
-def run_sweep(path: Path, out: Path, device: str | None = None, quiet: bool = False) -> Path:
+def run_sweep(path: Path, out: Path, device: str | None = None, quiet: bool = False,
+              preset: str | None = None) -> Path:
     from gouge_warp.cli import scene_class
 
     study = load_study(path)
+    if preset is not None:
+        study["preset"] = preset
     cls = scene_class(study["scene"])
     names = list(study["vary"])
     all_cases = cases(study)
@@ -130,9 +133,24 @@ def plot_study(study: dict, rows: list[dict], out: Path) -> None:
     plt.close(fig)
 
 
+def oedometer_at_strains(run: Path, h0: float | None, strains: list[float]) -> dict[float, tuple[float, float]]:
+    """{strain: (vertical stress Pa, damage)} at the first record at or past each strain (NaN if
+    never reached), from a run's series and its zero-load height h0."""
+    data = np.genfromtxt(run / "series.csv", delimiter=",", names=True)
+    strain = np.full(len(data), np.nan) if not h0 else np.where(
+        data["wall_height"] <= h0, (h0 - data["wall_height"]) / h0, np.nan)
+    out = {}
+    for e in strains:
+        hit = strain >= e
+        k = int(np.argmax(hit)) if hit.any() else None
+        out[e] = (float(data["vertical_stress"][k]), float(data["damage"][k])) if k is not None else (np.nan, np.nan)
+    return out
+
+
 def plot_oedometer_study(study: dict, rows: list[dict], out: Path) -> None:
-    """Vertical stress and damage at fixed strains against the swept value (study_strains.png),
-    and every case's stress- and damage-strain curves on one figure (study_curves.png)."""
+    """Vertical stress and damage at fixed strains against the swept value: a table
+    (study_strains.csv) and a figure (study_strains.png); and every case's stress- and
+    damage-strain curves on one figure (study_curves.png)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -140,13 +158,19 @@ def plot_oedometer_study(study: dict, rows: list[dict], out: Path) -> None:
 
     spec = study.get("plot", {})
     x = spec.get("x", next(n for n in study["vary"] if n != "seed"))
-    strains = spec.get("strains", [0.02, 0.04, 0.06])
+    strains = [float(e) for e in spec.get("strains", [0.02, 0.04, 0.06])]
     xs = np.array([float(r[x]) for r in rows])
     order = np.argsort(xs)
+    at = [oedometer_at_strains(out / r["case"], r.get("zero_load_height_m"), strains) for r in rows]
+    with open(out / "study_strains.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["case", x] + [f"stress_at_{e:g}_pa" for e in strains] + [f"damage_at_{e:g}" for e in strains])
+        for r, a in zip(rows, at):
+            w.writerow([r["case"], r[x]] + [a[e][0] for e in strains] + [a[e][1] for e in strains])
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4), dpi=120)
     for e in strains:
-        st = np.array([r.get(f"stress_at_{e:.2f}_pa", np.nan) for r in rows], float) / 1e6
-        dm = np.array([r.get(f"damage_at_{e:.2f}", np.nan) for r in rows], float)
+        st = np.array([a[e][0] for a in at]) / 1e6
+        dm = np.array([a[e][1] for a in at])
         a1.plot(xs[order], st[order], "o-", label=f"strain {e:g}")
         a2.plot(xs[order], dm[order], "o-", label=f"strain {e:g}")
     for ax, name in ((a1, "vertical stress (MPa)"), (a2, "damage")):
@@ -162,12 +186,11 @@ def plot_oedometer_study(study: dict, rows: list[dict], out: Path) -> None:
     plt.close(fig)
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4), dpi=120)
     for r in rows:
-        run = out / r["case"]
-        data = np.genfromtxt(run / "series.csv", delimiter=",", names=True)
         h0 = r.get("zero_load_height_m")
         if not h0:
             continue
-        strain = np.maximum(0.0, (h0 - data["wall_height"]) / h0)
+        data = np.genfromtxt(out / r["case"] / "series.csv", delimiter=",", names=True)
+        strain = np.where(data["wall_height"] <= h0, (h0 - data["wall_height"]) / h0, np.nan)
         label = f"{x} = {float(r[x]):g}"
         a1.plot(strain, data["vertical_stress"] / 1e6, label=label)
         a2.plot(strain, data["damage"], label=label)

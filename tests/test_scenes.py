@@ -145,5 +145,7 @@ t_bond = "c_bond"
     assert [float(r["c_bond"]) for r in rows] == [100e6, 300e6]
     assert all(r["zero_load_confirmed"] == "True" for r in rows)
     assert all(float(r["final_strain"]) >= 0.01 for r in rows)
-    for name in ("study.png", "study_strains.png", "study_curves.png"):
+    for name in ("study.png", "study_strains.png", "study_curves.png", "study_strains.csv"):
         assert (tmp_path / "out" / name).exists(), name
+    fixed = list(csv.DictReader(open(tmp_path / "out" / "study_strains.csv")))
+    assert len(fixed) == 2 and all(float(r["stress_at_0.005_pa"]) > 0 for r in fixed)
