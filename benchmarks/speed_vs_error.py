@@ -207,6 +207,9 @@ def main(argv=None) -> int:
             subgrain_steps_per_s=s["n_subgrains"] * s["steps"] / s["wall_time_s"],
             precision=over.get("precision", "float64")) | errors(ref_sum, ref_run, s, run)
         rec["reference_steps"] = ref_sum["steps"]
+        # the code that made the runs (a rerun reuses runs in --work made by earlier commits)
+        rec["run_commit"] = json.loads((run / "config.json").read_text()).get("code_commit")
+        rec["reference_run_commit"] = json.loads((ref_run / "config.json").read_text()).get("code_commit")
         records.append(rec)
         print(json.dumps({k: v for k, v in rec.items() if k.startswith(("variant", "speedup", "err"))}), flush=True)
     if records:
@@ -215,7 +218,8 @@ def main(argv=None) -> int:
     if not a.no_save and records:
         append_records("speed_vs_error", records)
         (RESULTS / f"speed_vs_error_{a.scene}.md").write_text(
-            f"{records[0]['device']}, commit {records[0]['commit']}, reference {ref_sum['steps']} steps in "
+            f"{records[0]['device']}; runs made by commits {sorted({str(r['run_commit']) for r in records})}, "
+            f"reference by {records[0]['reference_run_commit']}: {ref_sum['steps']} steps in "
             f"{ref_sum['wall_time_s']:.0f} s\n\n" + table)
         pareto_plot(records, RESULTS / f"speed_vs_error_{a.scene}.png", a.scene)
     return 0

@@ -12,8 +12,8 @@ measured normal stress to be within ``servo_tolerance`` of the target at the end
 
 Servo: the top block's vertical motion is force-driven, M dv/dt = F_gouge - sigma_N L - c v.
 Its mass and damping come from the stiffness of its face, K = 2 k_n L (both passes over the
-whole face, the stiffest the gouge can be): the block's period against K is ``servo_steps``
-time steps, and c is ``servo_damping`` times the critical damping against K. Against the softer
+whole face, the stiffest the gouge can be): the block's period against K is ``servo_period``
+critical time steps (the model's dt_crit, whatever dt_safety is), and c is ``servo_damping`` times the critical damping against K. Against the softer
 real gouge the block is then over-damped: it tracks without ringing. The tracking error is
 recorded and summarised (RMS and max over the shear phase).
 
@@ -56,7 +56,8 @@ class ShearScene(Scene):
         Param("hold_window", 1e-5, "s", 0, None, "window of the steady-compaction test"),
         Param("hold_tolerance", 1e-4, "-", 0, 1, "relative thickness change allowed over one window"),
         Param("max_hold_time", 2e-4, "s", 0, None, "longest hold"),
-        Param("servo_steps", 400.0, "steps", 10, None, "servo block period against its face stiffness"),
+        Param("servo_period", 100.0, "dt_crit", 10, None, "servo block period against its face stiffness, in "
+              "critical time steps (not in steps: the servo must not change with dt_safety)"),
         Param("servo_damping", 0.2, "-", 0, 10, "servo damping, fraction of critical against the face stiffness",
               low_open=False),
         Param("servo_tolerance", 0.05, "-", 0, 1, "hold ends only with the stress within this fraction of the target"),
@@ -119,7 +120,10 @@ class ShearScene(Scene):
         self.finalize(b)
         self.L = L
         k_face = 2.0 * self.law.k_n * L
-        tau = c["servo_steps"] * self.sim.dt / (2 * math.pi)
+        # in critical steps, not steps: tied to dt, the block's mass went as dt^2, so that
+        # dt_safety 0.7 made it 7.8x heavier than 0.25 and the servo error 14 % instead of 2 %
+        # on the small preset (docs/speed_vs_error.md)
+        tau = c["servo_period"] * self.model.dt_critical / (2 * math.pi)
         self.servo_mass = k_face * tau * tau
         self.servo_c = c["servo_damping"] * 2.0 * math.sqrt(self.servo_mass * k_face)
         self.control.set_wall_velocity(self.top, 0.0, -c["approach_velocity"], 0.0)

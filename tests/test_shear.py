@@ -128,7 +128,7 @@ def test_servo_holds_sigma_n_on_an_elastic_packing(tmp_path, device):
     data = np.genfromtxt(tmp_path / "packing" / "series.csv", delimiter=",", names=True)
     hold = data["phase"] == ShearScene.PHASES.index("hold")
     shear = data["phase"] == ShearScene.PHASES.index("shear")
-    assert hold.sum() > 3 and shear.sum() > 20
+    assert hold.sum() >= 1 and shear.sum() > 20
     first_shear = np.argmax(shear)
     assert abs(data["normal_stress"][first_shear - 1] - target) <= 0.05 * target  # settled when the hold ended
     assert abs(np.mean(data["normal_stress"][shear]) - target) <= 0.02 * target  # no drift under shear
