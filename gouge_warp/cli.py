@@ -72,8 +72,11 @@ def cmd_resume(args) -> int:
 def cmd_sweep(args) -> int:
     from gouge_warp.scenarios.sweep import run_sweep
 
-    run_sweep(Path(args.file), Path(args.out), device=args.device, quiet=args.quiet, preset=args.preset)
-    return 0
+    import csv
+
+    table = run_sweep(Path(args.file), Path(args.out), device=args.device, quiet=args.quiet, preset=args.preset)
+    with open(table) as f:
+        return 1 if any(r["status"] != "ok" for r in csv.DictReader(f)) else 0
 
 
 def build_parser() -> argparse.ArgumentParser:

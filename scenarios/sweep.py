@@ -27,6 +27,7 @@ import csv
 import itertools
 import json
 import math
+import shutil
 import tomllib
 from pathlib import Path
 
@@ -82,15 +83,27 @@ def run_sweep(path: Path, out: Path, device: str | None = None, quiet: bool = Fa
         configure(case)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
+    failed = []
     for i, case in enumerate(all_cases):
         run_dir = out / f"case_{i:03d}_{case_name(case, names)}"
         summary_file = run_dir / "summary.json"
         if not summary_file.exists():
             cfg = configure(case)
+            if run_dir.exists():  # a case that failed or was cut off before: run it again whole
+                print(f"  {run_dir.name} has no summary.json: running it again from the start", flush=True)
+                shutil.rmtree(run_dir)
             print(f"[{i + 1}/{len(all_cases)}] {run_dir.name}", flush=True)
-            cls(cfg).run(run_dir, progress=False if quiet else None)
+            try:
+                cls(cfg).run(run_dir, progress=False if quiet else None)
+            except Exception as exc:  # noqa: BLE001 - one case's failure must not lose the others
+                msg = f"{type(exc).__name__}: {exc}"
+                print(f"  case failed (its folder keeps run.log and the series so far): {msg}", flush=True)
+                failed.append(run_dir.name)
+                rows.append({"case": run_dir.name} | {n: case[n] for n in names} | {"status": "failed",
+                                                                                     "error": msg[:500]})
+                continue
         summary = json.loads(summary_file.read_text())
-        rows.append({"case": run_dir.name} | {n: case[n] for n in names} | {
+        rows.append({"case": run_dir.name} | {n: case[n] for n in names} | {"status": "ok"} | {
             k: v for k, v in summary.items() if not isinstance(v, (dict, list))})
     table = out / "summary.csv"
     columns = list(dict.fromkeys(k for r in rows for k in r))
@@ -98,10 +111,14 @@ def run_sweep(path: Path, out: Path, device: str | None = None, quiet: bool = Fa
         w = csv.DictWriter(f, columns)
         w.writeheader()
         w.writerows(rows)
-    plot_study(study, rows, out)
-    if study["scene"] == "oedometer":
-        plot_oedometer_study(study, rows, out)
+    done = [r for r in rows if r["status"] == "ok"]
+    if done:
+        plot_study(study, done, out)
+        if study["scene"] == "oedometer":
+            plot_oedometer_study(study, done, out)
     print(f"summary table: {table}")
+    if failed:
+        print(f"{len(failed)} of {len(rows)} cases failed: {', '.join(failed)} (see their run.log)")
     return table
 
 

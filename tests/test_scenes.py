@@ -113,13 +113,7 @@ def test_resume_of_finished_run_is_a_noop(tmp_path, capsys):
     assert (out / "series.csv").read_text() == before
 
 
-def test_oedometer_sweep_table_and_plots(tmp_path):
-    """A two-case study of the oedometer, one case from another preset: the table has one row per
-    case with the stress at the fixed strains, and the fixed-strain and curve figures exist."""
-    from gouge_warp.scenarios.sweep import run_sweep
-
-    study = tmp_path / "study.toml"
-    study.write_text('''scene = "oedometer"
+MICRO_STUDY = '''scene = "oedometer"
 preset = "small"
 title = "micro"
 plot = { x = "c_bond", strains = [0.005, 0.01] }
@@ -137,7 +131,16 @@ map_strains = "0.01"
 c_bond = [100e6, 300e6]
 [tie]
 t_bond = "c_bond"
-''')
+'''
+
+
+def test_oedometer_sweep_table_and_plots(tmp_path):
+    """A two-case study of the oedometer: the table has one row per case with the stress at the
+    fixed strains, and the fixed-strain and curve figures exist."""
+    from gouge_warp.scenarios.sweep import run_sweep
+
+    study = tmp_path / "study.toml"
+    study.write_text(MICRO_STUDY)
     table = run_sweep(study, tmp_path / "out", device="cpu", quiet=True)
     import csv
 
@@ -149,3 +152,37 @@ t_bond = "c_bond"
         assert (tmp_path / "out" / name).exists(), name
     fixed = list(csv.DictReader(open(tmp_path / "out" / "study_strains.csv")))
     assert len(fixed) == 2 and all(float(r["stress_at_0.005_pa"]) > 0 for r in fixed)
+
+
+def test_a_failed_sweep_case_is_recorded_and_the_others_run(tmp_path, monkeypatch):
+    """One case blows up: its row says so, the other case runs and is plotted, the sweep's exit
+    status is 1; run again, only the failed case is rerun."""
+    from gouge_warp.cli import main
+    from gouge_warp.scenarios.oedometer import OedometerScene
+    from gouge_warp.scenarios.sweep import run_sweep
+
+    study = tmp_path / "study.toml"
+    study.write_text(MICRO_STUDY)
+    original = OedometerScene.record
+
+    def failing(self):
+        if self.config["c_bond"] == 100e6 and self.steps > 2000:
+            raise RuntimeError("simulated blow-up")
+        return original(self)
+
+    monkeypatch.setattr(OedometerScene, "record", failing)
+    out = tmp_path / "out"
+    assert main(["sweep", str(study), "--out", str(out), "--device", "cpu", "--quiet"]) == 1
+    import csv
+
+    rows = list(csv.DictReader(open(out / "summary.csv")))
+    assert [r["status"] for r in rows] == ["failed", "ok"]
+    assert "RuntimeError: simulated blow-up" in rows[0]["error"]
+    assert (out / rows[0]["case"] / "run.log").exists() and (out / "study_strains.png").exists()
+    ok_summary = out / rows[1]["case"] / "summary.json"
+    before = ok_summary.stat().st_mtime_ns
+    monkeypatch.setattr(OedometerScene, "record", original)
+    run_sweep(study, out, device="cpu", quiet=True)
+    rows = list(csv.DictReader(open(out / "summary.csv")))
+    assert [r["status"] for r in rows] == ["ok", "ok"]
+    assert ok_summary.stat().st_mtime_ns == before
