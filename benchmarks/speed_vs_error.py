@@ -28,6 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import RESULTS, append_records, base_record  # noqa: E402
 
 from gouge_warp.device import device_description, resolve_device  # noqa: E402
+from gouge_warp.scenarios.shear import ShearScene  # noqa: E402
 
 
 def variants(scene: str) -> tuple[dict, list[tuple[str, str, dict]]]:
@@ -114,13 +115,16 @@ def brazilian_errors(ref_sum, ref_run, s, run) -> dict:
                 err_damage_at_failure=abs(d_run - d_ref))
 
 
+SHEAR_PHASE = ShearScene.PHASES.index("shear")  # the series' phase column
+
+
 def shear_errors(ref_sum, ref_run, s, run) -> dict:
     rs, cs = series(ref_run), series(run)
     curve = {}
     for name in ("friction", "compaction"):
-        # the shear phase (index in ShearScene.PHASES); friction is NaN where the block lost contact
-        r_on = (rs["phase"] == 3) & np.isfinite(rs[name])
-        c_on = (cs["phase"] == 3) & np.isfinite(cs[name])
+        # the shear phase; friction is NaN where the block lost contact
+        r_on = (rs["phase"] == SHEAR_PHASE) & np.isfinite(rs[name])
+        c_on = (cs["phase"] == SHEAR_PHASE) & np.isfinite(cs[name])
         d_end = min(rs["shear_displacement"][r_on].max(), cs["shear_displacement"][c_on].max())
         grid = np.linspace(0.02 * d_end, d_end, 200)
         r = np.interp(grid, rs["shear_displacement"][r_on], rs[name][r_on])

@@ -3,8 +3,8 @@
 One thread per node walks its contact slots (one per partner body) and:
 - computes the contact length L_c: the halves of P's two adjacent segments that face the
   partner (a neighbour node bonded to or overlapping the same partner marks that segment as
-  facing); a node whose neighbours touch nothing (a corner poking into a
-  face) gets MODEL.md's full L_c = (l_prev + l_next) / 2. Without the facing rule a vertex where three subgrains meet would
+  facing); a node whose neighbours touch nothing (a corner poking into a face) gets MODEL.md's
+  full L_c = (l_prev + l_next) / 2. Without the facing rule a vertex where three subgrains meet would
   count its whole L_c against both partners and a bonded face would be about twice as strong;
 - integrates the incremental tangential gap from the relative velocity at the contact;
 - evaluates the law (stresses in Pa, compression positive) and the viscous damping;

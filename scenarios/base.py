@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import logging
 import platform
 import shutil
@@ -29,6 +28,7 @@ from gouge_warp import __version__
 from gouge_warp.config import Config, Param, common_params, resolve
 from gouge_warp.device import device_description, resolve_device
 from gouge_warp.io.atomic import atomic_write_text
+from gouge_warp.provenance import code_commit
 
 
 def _jsonable(v):
@@ -45,20 +45,6 @@ def _jsonable(v):
 
 def write_json(path: Path, data: dict) -> None:
     atomic_write_text(path, json.dumps({k: _jsonable(v) for k, v in data.items()}, indent=2, default=_jsonable) + "\n")
-
-
-def _git_commit() -> str | None:
-    """The commit of the code that runs (None outside a git checkout). GOUGE_WARP_COMMIT names it
-    where the code travels without its .git (a copy of the tree on a GPU machine)."""
-    import subprocess
-
-    if os.environ.get("GOUGE_WARP_COMMIT"):
-        return os.environ["GOUGE_WARP_COMMIT"]
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=Path(__file__).parent, capture_output=True,
-                              text=True, timeout=5).stdout.strip() or None
-    except Exception:
-        return None
 
 
 class SeriesWriter:
@@ -199,7 +185,7 @@ class Scene:
         import warp as wp
 
         return dict(self.config) | dict(
-            scene=self.name, code_version=__version__, code_commit=_git_commit(), device_resolved=self.device,
+            scene=self.name, code_version=__version__, code_commit=code_commit(), device_resolved=self.device,
             device_description=device_description(self.device), warp_version=wp.__version__,
             python=platform.python_version(), host=platform.node(),
             units={p.name: p.unit for p in self.params()},
@@ -395,7 +381,6 @@ class Scene:
         finally:
             root.removeHandler(self._handler)
             self._handler.close()
-
 
     def _stop(self, out: Path, limit: float) -> dict:
         """End this invocation at the wall-time limit: checkpoint, flush, plot what there is."""

@@ -29,6 +29,26 @@ from gouge_warp.model import ModelBuilder
 from .base import Scene, SeriesWriter
 
 
+def strain_from_height(wall_height: np.ndarray, h0: float | None) -> np.ndarray:
+    """Vertical strain (h0 - h) / h0 of wall heights h (m); NaN above the zero-load height h0 (and
+    everywhere when there is none), so that curves start at h0."""
+    h = np.asarray(wall_height, dtype=float)
+    if not h0:
+        return np.full_like(h, np.nan)
+    return np.where(h <= h0, (h0 - h) / h0, np.nan)
+
+
+def values_at_strains(strain: np.ndarray, columns: dict[str, np.ndarray],
+                      strains) -> dict[float, dict[str, float]]:
+    """{e: {name: value of each column at the first record with strain >= e}} (NaN if never reached)."""
+    out = {}
+    for e in strains:
+        hit = strain >= e  # NaN compares False
+        k = int(np.argmax(hit)) if hit.any() else None
+        out[e] = {name: (float(col[k]) if k is not None else float("nan")) for name, col in columns.items()}
+    return out
+
+
 def _box(x0, y0, x1, y1) -> np.ndarray:
     return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=float)
 
@@ -163,20 +183,18 @@ class OedometerScene(Scene):
         """Vertical strain of every record against the final zero-load height (the series column
         holds the strain against the height known at that record; they differ only before the
         packing is loaded); NaN before the zero-load height, so that plots start there."""
-        h = series.array("wall_height")
-        if self.h0 is None:
-            return np.full_like(h, np.nan)
-        return np.where(h <= self.h0, (self.h0 - h) / self.h0, np.nan)  # NaN: before the zero-load height
+        return strain_from_height(series.array("wall_height"), self.h0)
 
     def summary(self, series: SeriesWriter) -> dict:
         strain, stress, dmg = self.final_strain(series), series.array("vertical_stress"), series.array("damage")
         at = {}
-        for s in (0.01, 0.02, 0.03, 0.04, 0.05, 0.06):
-            if np.any(strain >= s):  # NaN (before the zero-load height) compares False
-                k = int(np.argmax(strain >= s))
-                at[f"stress_at_{s:.2f}_pa"] = float(stress[k])
-                at[f"damage_at_{s:.2f}"] = float(dmg[k])
-        return dict(zero_load_height_m=self.h0, zero_load_confirmed=self.loaded, final_strain=self.strain, final_stress_pa=self.stress,
+        for e, v in values_at_strains(strain, {"stress": stress, "damage": dmg},
+                                      (0.01, 0.02, 0.03, 0.04, 0.05, 0.06)).items():
+            if np.isfinite(v["stress"]):  # only the strains reached
+                at[f"stress_at_{e:.2f}_pa"] = v["stress"]
+                at[f"damage_at_{e:.2f}"] = v["damage"]
+        return dict(zero_load_height_m=self.h0, zero_load_confirmed=self.loaded, final_strain=self.strain,
+                    final_stress_pa=self.stress,
                     final_damage=float(dmg[-1]) if len(dmg) else 0.0, n_grains=self.sample.n_grains,
                     n_subgrains=self.model.n_dynamic, n_bonds=self.model.n_bonds, dt_s=self.sim.dt,
                     solid_fraction=self.sample.solid_fraction, **at)

@@ -13,8 +13,9 @@ measured normal stress to be within ``servo_tolerance`` of the target at the end
 Servo: the top block's vertical motion is force-driven, M dv/dt = F_gouge - sigma_N L - c v.
 Its mass and damping come from the stiffness of its face, K = 2 k_n L (both passes over the
 whole face, the stiffest the gouge can be): the block's period against K is ``servo_period``
-critical time steps (the model's dt_crit, whatever dt_safety is), and c is ``servo_damping`` times the critical damping against K. Against the softer
-real gouge the block is then over-damped: it tracks without ringing. The tracking error is
+critical time steps (the model's dt_crit, whatever dt_safety is), and c is ``servo_damping``
+times the critical damping against K. Against the softer real gouge the block is then
+over-damped: it tracks without ringing. The tracking error is
 recorded and summarised (RMS and max over the shear phase).
 
 Friction mu = tau / sigma_N with tau the shear reaction on the top block over L and sigma_N the

@@ -75,6 +75,7 @@ def run_sweep(path: Path, out: Path, device: str | None = None, quiet: bool = Fa
     cls = scene_class(study["scene"])
     names = list(study["vary"])
     all_cases = cases(study)
+
     def configure(case):
         over = {k: v for k, v in case.items() if k != "preset"} | ({"device": device} if device else {})
         return cls.configure(case.get("preset", study.get("preset")), None, over)
@@ -122,6 +123,11 @@ def run_sweep(path: Path, out: Path, device: str | None = None, quiet: bool = Fa
     return table
 
 
+# what study.png shows when the study file names no plot.y
+DEFAULT_PLOT_Y = {"brazilian": ["diametral_strength_pa"], "oedometer": ["final_stress_pa", "final_damage"],
+                  "shear": ["steady_friction", "final_damage"]}
+
+
 def plot_study(study: dict, rows: list[dict], out: Path) -> None:
     import matplotlib
 
@@ -130,7 +136,7 @@ def plot_study(study: dict, rows: list[dict], out: Path) -> None:
 
     names = list(study["vary"])
     spec = study.get("plot", {})
-    ys = spec.get("y", ["diametral_strength_pa"])
+    ys = spec.get("y", DEFAULT_PLOT_Y.get(study["scene"], ["diametral_strength_pa"]))
     ys = [ys] if isinstance(ys, str) else ys
     x = spec.get("x", next((n for n in names if n != "seed"), names[0]))
     if x == "size_ratio" or ("seed" in names and "subgrain_size" in names):
@@ -150,20 +156,6 @@ def plot_study(study: dict, rows: list[dict], out: Path) -> None:
     plt.close(fig)
 
 
-def oedometer_at_strains(run: Path, h0: float | None, strains: list[float]) -> dict[float, tuple[float, float]]:
-    """{strain: (vertical stress Pa, damage)} at the first record at or past each strain (NaN if
-    never reached), from a run's series and its zero-load height h0."""
-    data = np.genfromtxt(run / "series.csv", delimiter=",", names=True)
-    strain = np.full(len(data), np.nan) if not h0 else np.where(
-        data["wall_height"] <= h0, (h0 - data["wall_height"]) / h0, np.nan)
-    out = {}
-    for e in strains:
-        hit = strain >= e
-        k = int(np.argmax(hit)) if hit.any() else None
-        out[e] = (float(data["vertical_stress"][k]), float(data["damage"][k])) if k is not None else (np.nan, np.nan)
-    return out
-
-
 def plot_oedometer_study(study: dict, rows: list[dict], out: Path) -> None:
     """Vertical stress and damage at fixed strains against the swept value: a table
     (study_strains.csv) and a figure (study_strains.png); and every case's stress- and
@@ -173,21 +165,26 @@ def plot_oedometer_study(study: dict, rows: list[dict], out: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from gouge_warp.scenarios.oedometer import strain_from_height, values_at_strains
+
     spec = study.get("plot", {})
     x = spec.get("x", next(n for n in study["vary"] if n != "seed"))
     strains = [float(e) for e in spec.get("strains", [0.02, 0.04, 0.06])]
     xs = np.array([float(r[x]) for r in rows])
     order = np.argsort(xs)
-    at = [oedometer_at_strains(out / r["case"], r.get("zero_load_height_m"), strains) for r in rows]
+    series = [np.genfromtxt(out / r["case"] / "series.csv", delimiter=",", names=True) for r in rows]
+    strain = [strain_from_height(d["wall_height"], r.get("zero_load_height_m")) for d, r in zip(series, rows)]
+    at = [values_at_strains(e, {"stress": d["vertical_stress"], "damage": d["damage"]}, strains)
+          for e, d in zip(strain, series)]
     with open(out / "study_strains.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["case", x] + [f"stress_at_{e:g}_pa" for e in strains] + [f"damage_at_{e:g}" for e in strains])
         for r, a in zip(rows, at):
-            w.writerow([r["case"], r[x]] + [a[e][0] for e in strains] + [a[e][1] for e in strains])
+            w.writerow([r["case"], r[x]] + [a[e]["stress"] for e in strains] + [a[e]["damage"] for e in strains])
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4), dpi=120)
     for e in strains:
-        st = np.array([a[e][0] for a in at]) / 1e6
-        dm = np.array([a[e][1] for a in at])
+        st = np.array([a[e]["stress"] for a in at]) / 1e6
+        dm = np.array([a[e]["damage"] for a in at])
         a1.plot(xs[order], st[order], "o-", label=f"strain {e:g}")
         a2.plot(xs[order], dm[order], "o-", label=f"strain {e:g}")
     for ax, name in ((a1, "vertical stress (MPa)"), (a2, "damage")):
@@ -202,15 +199,10 @@ def plot_oedometer_study(study: dict, rows: list[dict], out: Path) -> None:
     fig.savefig(out / "study_strains.png")
     plt.close(fig)
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4), dpi=120)
-    for r in rows:
-        h0 = r.get("zero_load_height_m")
-        if not h0:
-            continue
-        data = np.genfromtxt(out / r["case"] / "series.csv", delimiter=",", names=True)
-        strain = np.where(data["wall_height"] <= h0, (h0 - data["wall_height"]) / h0, np.nan)
+    for r, data, eps in zip(rows, series, strain):
         label = f"{x} = {float(r[x]):g}"
-        a1.plot(strain, data["vertical_stress"] / 1e6, label=label)
-        a2.plot(strain, data["damage"], label=label)
+        a1.plot(eps, data["vertical_stress"] / 1e6, label=label)
+        a2.plot(eps, data["damage"], label=label)
     for ax, name in ((a1, "vertical stress (MPa)"), (a2, "damage")):
         ax.set_xlabel("vertical strain")
         ax.set_ylabel(name)

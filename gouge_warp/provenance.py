@@ -1,0 +1,27 @@
+"""Which code made a result: the git commit of the running tree, for run folders and records."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+from pathlib import Path
+
+
+def code_commit() -> str | None:
+    """Short commit of the code that runs, with "-dirty" when tracked files differ from it; None
+    outside a git checkout. GOUGE_WARP_COMMIT names it where the tree travels without its .git
+    (a copy on a GPU machine)."""
+    if os.environ.get("GOUGE_WARP_COMMIT"):
+        return os.environ["GOUGE_WARP_COMMIT"]
+    here = Path(__file__).resolve().parent
+
+    def git(*args: str) -> str:
+        return subprocess.run(["git", *args], cwd=here, capture_output=True, text=True, timeout=5,
+                              check=True).stdout.strip()
+
+    try:
+        sha = git("rev-parse", "--short", "HEAD")
+        dirty = git("status", "--porcelain", "--untracked-files=no")
+    except Exception:  # noqa: BLE001 - no git, or not a checkout
+        return None
+    return (sha + ("-dirty" if dirty else "")) or None
