@@ -37,7 +37,12 @@ setup() {
 install_tree() {  # the package-dir mapping of pyproject.toml, by copying (no pip, no .git there)
   rm -rf /tmp/pkg && mkdir -p /tmp/pkg
   cp -r gouge_warp /tmp/pkg/gouge_warp && cp -r kernels /tmp/pkg/gouge_warp/kernels \
-    && cp -r scenarios /tmp/pkg/gouge_warp/scenarios
+    && cp -r scenarios /tmp/pkg/gouge_warp/scenarios || return 1
+  # `python -m` and `python -c` put the working folder first on sys.path, where the source
+  # gouge_warp/ (without kernels/ and scenarios/ inside) would shadow the installed one: work
+  # from a copy of the tree whose gouge_warp is the installed package.
+  rm -rf /tmp/tree && cp -r . /tmp/tree && rm -rf /tmp/tree/gouge_warp \
+    && ln -s /tmp/pkg/gouge_warp /tmp/tree/gouge_warp && cd /tmp/tree
 }
 
 progress() {
@@ -106,7 +111,7 @@ case "${1:-main}" in
     wait_until "${MAIN_END:-560}"
     progress; pack ;;
   poll)
-    env_on
+    cd /tmp/tree 2>/dev/null; env_on
     wait_until "${2:-560}"
     progress; pack ;;
   *) echo "usage: gpu_session.sh main|poll [seconds]"; exit 2 ;;

@@ -16,6 +16,11 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+import importlib.util
+
+# pyvista is a dependency of the package, but a bare GPU machine may lack it: there the VTK
+# snapshots default to off (HDF5 snapshots are written either way) instead of failing every run.
+_HAVE_PYVISTA = importlib.util.find_spec("pyvista") is not None
 
 INF = math.inf
 
@@ -109,8 +114,8 @@ def common_params() -> list[Param]:
         Param("checkpoint_every_s", 600.0, "s", 0, None, "wall time between checkpoints"),
         Param("snapshot_every", 100, "records", 0, None, "records between VTK/HDF5 snapshots (0: none)",
               kind=int, low_open=False),
-        Param("vtk", True, kind=bool, doc="write VTK snapshots for ParaView (needs pyvista); HDF5 snapshots are "
-              "written either way"),
+        Param("vtk", _HAVE_PYVISTA, kind=bool, doc="write VTK snapshots for ParaView (needs pyvista; default true "
+              "where it is installed); HDF5 snapshots are written either way"),
         Param("max_wall_time_s", None, "s", 0, None, "stop cleanly after this wall time, with a checkpoint that "
               "`gouge-warp resume` continues (None: no limit)", nullable=True),
     ]

@@ -442,7 +442,8 @@ class Model:
         """
         from .simulator import detect_contacts
 
-        self._set_bonds(np.zeros(0, np.int32), np.zeros(0, np.int32), np.zeros(0))
+        none_i, none_f = np.zeros(0, np.int32), np.zeros(0)
+        self._set_bonds(none_i, none_i, none_f, none_i, none_f, none_f)
         self.bonds_missing = np.zeros((0, 2), dtype=np.int64)
         cand = detect_contacts(self)  # also fixes cell_capacity
         if len(self.bond_pairs_np) and not self.law.bonded:
@@ -455,15 +456,47 @@ class Model:
         key = np.minimum(a, partner).astype(np.int64) * self.n_bodies + np.maximum(a, partner)
         pair_key = self.bond_pairs_np[:, 0] * self.n_bodies + self.bond_pairs_np[:, 1]
         sel = np.flatnonzero((partner >= 0) & np.isin(key, pair_key) & (np.abs(gap) <= self.law.gap_ini))
-        self._set_bonds(node[sel].astype(np.int32), partner[sel].astype(np.int32), gap[sel].astype(np.float64))
+        bond_node, bond_partner = node[sel].astype(np.int32), partner[sel].astype(np.int32)
+        lc = self._bond_contact_lengths(bond_node, bond_partner, node, partner, gap)
+        self._set_bonds(bond_node, bond_partner, gap[sel].astype(np.float64), cand["segment"][sel].astype(np.int32), lc,
+                        cand["xi"][sel].astype(np.float64))
         self.bonds_missing = self.bond_pairs_np[~np.isin(pair_key, np.unique(key[sel]))]
 
-    def _set_bonds(self, bond_node, bond_partner, gap0) -> None:
+    def _bond_contact_lengths(self, bond_node, bond_partner, cand_node, cand_partner, cand_gap) -> np.ndarray:
+        """Contact length L_c (m) of each bond, fixed when the bond is made.
+
+        The halves of the node's two segments that face the partner at t = 0: a neighbour node
+        bonded to, or overlapping, the same partner marks its segment as facing. With one facing
+        neighbour only that half counts; with none or both, both halves. So a vertex where
+        three subgrains meet splits its length between its two faces, and the bonds of a face
+        add up to the face's length per pass (its strength stays T_bond L and C_bond L). Fixed
+        once, the length cannot switch with a neighbour's state during the run, which keeps the
+        bonded force derivable from a potential.
+        """
+        touching = set(zip(bond_node.tolist(), bond_partner.tolist()))
+        over = (cand_partner >= 0) & (cand_gap < 0)
+        touching |= set(zip(cand_node[over].tolist(), cand_partner[over].tolist()))
+        prev, nxt = self.node_prev_np[bond_node], self.node_next_np[bond_node]
+        f_prev = np.array([(int(p), int(b)) in touching for p, b in zip(prev, bond_partner)], dtype=np.float64)
+        f_next = np.array([(int(n), int(b)) in touching for n, b in zip(nxt, bond_partner)], dtype=np.float64)
+        len_prev, len_next = self.seg_length_np[prev], self.seg_length_np[bond_node]
+        one_side = (f_prev + f_next) == 1
+        return np.where(one_side, 0.5 * (f_prev * len_prev + f_next * len_next), 0.5 * (len_prev + len_next))
+
+    def _set_bonds(self, bond_node, bond_partner, gap0, segment, lc, xi0) -> None:
         self.bond_node_np, self.bond_partner_np, self.bond_gap0_np = bond_node, bond_partner, gap0
+        self.bond_segment_np, self.bond_lc_np, self.bond_xi0_np = segment, lc, xi0
         self.n_bonds = len(bond_node)
         self.bond_body_a_np = self.node_body_np[bond_node]
         self.bond_body_b_np = bond_partner
         self.bond_gap0 = wp.array(gap0 if self.n_bonds else np.zeros(1), dtype=self.types.scalar, device=self.device)
+        # the partner segment each bond was made on, and its contact length (m)
+        self.bond_segment = wp.array(segment if self.n_bonds else np.zeros(1, np.int32), dtype=wp.int32,
+                                     device=self.device)
+        self.bond_lc = wp.array(lc if self.n_bonds else np.zeros(1), dtype=self.types.scalar, device=self.device)
+        # where along that segment the node's projection was at the start (m): the bond's
+        # tangential gap is measured from there
+        self.bond_xi0 = wp.array(xi0 if self.n_bonds else np.zeros(1), dtype=self.types.scalar, device=self.device)
         self.body_initial_bonds_np = np.bincount(self.bond_body_a_np, minlength=self.n_bodies) + np.bincount(
             self.bond_body_b_np, minlength=self.n_bodies)
 

@@ -65,14 +65,15 @@ def _narrow_launch(model, state):
     kern = narrowphase.build(model.precision, model.periodic)
     new_limit = model.new_contact_limit
     return (kern, model.n_nodes, [
-        model.node_body, model.node_next, model.body_kinematic, T.vec2(*model.grid_origin), s(1.0 / model.cell_size),
+        model.node_body, model.node_next, model.body_kinematic, model.bond_segment, T.vec2(*model.grid_origin),
+        s(1.0 / model.cell_size),
         model.nx, model.ny, model.cell_capacity, model.slots, s(model.detection), s(model.penetration_limit),
         s(new_limit),
         s(TIE_EPS), s(model.period),
         state.body_q, state.node_offset, state.node_normal, state.cell_count, state.cell_items,
-        state.slot_partner, state.slot_tangential, state.slot_bond, state.slot_gap, state.step_index,
-        state.c_partner, state.c_segment, state.c_gap, state.c_normal, state.c_arm_b, state.c_tangential,
-        state.c_bond, state.c_score, state.bond_intact, state.event_count, state.event_bond, state.event_step,
+        state.slot_partner, state.slot_tangential, state.slot_bond, state.slot_gap, state.slot_lc, state.step_index,
+        state.c_partner, state.c_segment, state.c_gap, state.c_normal, state.c_arm_b, state.c_xi, state.c_tangential,
+        state.c_lc, state.c_bond, state.c_score, state.bond_intact, state.event_count, state.event_bond, state.event_step,
         state.event_mode, state.rebuild_flag, state.status,
     ])
 
@@ -101,6 +102,7 @@ def detect_contacts(model) -> dict[str, np.ndarray]:
         # platen needed 126 where 30 were needed at the start): eight times the initial need.
         model.cell_capacity = int(max(128, 8 * counts.max()))
     return dict(partner=state.c_partner.numpy(), gap=state.c_gap.numpy(), segment=state.c_segment.numpy(),
+                xi=state.c_xi.numpy(),
                 status=status, max_cell_count=int(counts.max()))
 
 
@@ -149,11 +151,12 @@ class Simulator:
         c = m.law.kernel_constants()
         launches = _grid_launches(m, state) + [_narrow_launch(m, state)]
         launches.append((law, m.n_nodes, [
-            m.node_body, m.node_prev, m.node_next, m.seg_length, m.body_inv_mass, m.bond_gap0, m.slots,
+            m.node_body, m.node_prev, m.node_next, m.seg_length, m.body_inv_mass, m.bond_gap0, m.bond_lc, m.bond_xi0,
+            m.slots,
             s(c["k_n"]), s(c["k_t"]), s(c["mu"]), s(c["gamma"]), s(c["k_bond"]), s(c["t_pass"]), s(c["c_pass"]),
             s(m.overlap_limit), s(dt),
-            state.body_qd, state.node_offset, state.c_partner, state.c_gap, state.c_normal, state.c_arm_b,
-            state.c_tangential, state.c_bond, state.step_index,
+            state.body_qd, state.node_offset, state.c_partner, state.c_gap, state.c_normal, state.c_arm_b, state.c_xi,
+            state.c_tangential, state.c_lc, state.c_bond, state.step_index,
             state.slot_partner, state.slot_tangential, state.slot_bond, state.slot_fn, state.slot_ft, state.slot_lc,
             state.slot_gap, state.body_f, state.bond_intact, state.event_count, state.event_bond, state.event_step, state.event_mode,
             state.status, state.min_gap,

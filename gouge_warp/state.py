@@ -71,7 +71,9 @@ class State:
         self.c_gap = wp.zeros(ns, dtype=s, device=d)
         self.c_normal = wp.zeros(ns, dtype=v2, device=d)
         self.c_arm_b = wp.zeros(ns, dtype=v2, device=d)
+        self.c_xi = wp.zeros(ns, dtype=s, device=d)  # projection's distance along the segment (m)
         self.c_tangential = wp.zeros(ns, dtype=s, device=d)
+        self.c_lc = wp.zeros(ns, dtype=s, device=d)  # contact length carried by a loaded contact (m), else 0
         self.c_bond = wp.full(ns, -1, dtype=wp.int32, device=d)
         self.c_score = wp.zeros(ns, dtype=s, device=d)
         # bonds and their breakage log (a bond breaks once, so the log never needs more rows)

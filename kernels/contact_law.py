@@ -1,13 +1,15 @@
 """Contact law: free Coulomb contacts and, when the model has bonds, Bonded Mohr-Coulomb.
 
 One thread per node walks its contact slots (one per partner body) and:
-- computes the contact length L_c: the halves of P's two adjacent segments that face the
-  partner (a neighbour node bonded to or overlapping the same partner marks that segment as
-  facing); a node whose neighbours touch nothing (a corner poking into a face) gets MODEL.md's
-  full L_c = (l_prev + l_next) / 2. Without the facing rule a vertex where three subgrains meet would
-  count its whole L_c against both partners and a bonded face would be about twice as strong;
+- takes the contact length L_c: for an intact bond the length fixed when the bond was made
+  (the halves of P's segments that faced that partner at t = 0, Model.bond_lc); for a free
+  contact the halves that face the partner, decided only while the contact carries no force
+  and kept while it is loaded. Neither switches under load, so the elastic forces derive from a
+  potential;
 - integrates the incremental tangential gap from the relative velocity at the contact;
-- evaluates the law (stresses in Pa, compression positive) and the viscous damping;
+- evaluates the law (stresses in Pa, compression positive) and the viscous damping; a free
+  contact's total normal force is never tensile and its total tangential force stays within
+  mu times it;
 - adds the force (N/m) on A and the opposite force on B at one contact point midway between P
   and its projection on B.
 
@@ -40,15 +42,12 @@ def build(precision: str, bonded: bool):
     scalar, vec2, vec3 = T.scalar, T.vec2, T.vec3
 
     @wp.func
-    def touches(c_partner: wp.array(dtype=wp.int32), c_gap: wp.array(dtype=scalar),
-                c_bond: wp.array(dtype=wp.int32), node: int, slots: int, b: int):
-        """1 when ``node`` is in contact with body b (bonded to it, or overlapping it), else 0.
-        A neighbour merely within detection range at a positive gap does not count."""
+    def sees(c_partner: wp.array(dtype=wp.int32), node: int, slots: int, b: int):
+        """1 when ``node`` has body b among this step's contact candidates (within detection)."""
         found = int(0)
         for k in range(slots):
             if c_partner[node * slots + k] == b:
-                if c_bond[node * slots + k] >= 0 or c_gap[node * slots + k] < scalar(0.0):
-                    found = 1
+                found = 1
         return found
 
     @wp.func
@@ -79,6 +78,8 @@ def build(precision: str, bonded: bool):
         seg_length: wp.array(dtype=scalar),
         body_inv_mass: wp.array(dtype=scalar),
         bond_gap0: wp.array(dtype=scalar),
+        bond_lc: wp.array(dtype=scalar),
+        bond_xi0: wp.array(dtype=scalar),
         slots: int,
         k_n: scalar,
         k_t: scalar,
@@ -96,7 +97,9 @@ def build(precision: str, bonded: bool):
         c_gap: wp.array(dtype=scalar),
         c_normal: wp.array(dtype=vec2),
         c_arm_b: wp.array(dtype=vec2),
+        c_xi: wp.array(dtype=scalar),
         c_tangential: wp.array(dtype=scalar),
+        c_lc: wp.array(dtype=scalar),
         c_bond: wp.array(dtype=wp.int32),
         step_index: wp.array(dtype=wp.int32),
         # State out:
@@ -137,14 +140,20 @@ def build(precision: str, bonded: bool):
                 slot_lc[sl] = zero
                 slot_gap[sl] = zero
                 continue
-            # contact length from the segments that face this partner
-            # Halves of P's segments that face the partner: with one neighbour touching it, only
-            # that side; with none (a corner poking into a face) or both, both halves.
-            f_prev = touches(c_partner, c_gap, c_bond, ip, slots, b)
-            f_next = touches(c_partner, c_gap, c_bond, inx, slots, b)
-            lc = scalar(0.5) * (len_prev + len_next)
-            if f_prev + f_next == 1:
-                lc = scalar(0.5) * (scalar(f_prev) * len_prev + scalar(f_next) * len_next)
+            # Contact length of a free contact: the halves of P's segments that face the partner
+            # (a neighbour node that sees the same partner marks its segment as facing; none or
+            # both: both halves, a corner poking into a face). That rule depends on other nodes,
+            # so it is applied only while the contact carries no force: a loaded contact keeps the
+            # length it had (carried in c_lc), and its elastic force stays the gradient of
+            # k lc g^2 / 2 for its whole life. An intact bond uses the length fixed when it was made.
+            lc_free = c_lc[sl]
+            if lc_free <= zero:
+                f_prev = sees(c_partner, ip, slots, b)
+                f_next = sees(c_partner, inx, slots, b)
+                lc_free = scalar(0.5) * (len_prev + len_next)
+                if f_prev + f_next == 1:
+                    lc_free = scalar(0.5) * (scalar(f_prev) * len_prev + scalar(f_next) * len_next)
+            lc = lc_free
             gap = c_gap[sl]
             n = c_normal[sl]
             tang = vec2(-n[1], n[0])
@@ -172,12 +181,19 @@ def build(precision: str, bonded: bool):
             if wp.static(bonded):
                 if bond >= 0:
                     intact = 1
+                    lc = bond_lc[bond]
                     # gaps are measured from the bond's reference gap: a freshly bonded grain
                     # starts exactly stress-free
                     g = gap - bond_gap0[bond]
                     if g > zero:
                         k_norm = k_bond
                     sigma_n = -k_norm * g
+                    # The tangential gap of a bond is total, not incremental: how far the node's
+                    # projection has moved along the bond's own segment since the bond was made.
+                    # A function of the two poses, it derives from a potential (the incremental
+                    # sum of relative velocities in a turning frame does not, and an undamped
+                    # vibrating grain crept up in energy with it).
+                    delta_t = c_xi[sl] - bond_xi0[bond]
                     sigma_t = k_t * delta_t
                     if -sigma_n > t_pass:
                         intact = 0
@@ -192,6 +208,7 @@ def build(precision: str, bonded: bool):
                         active = 1
             if intact == 0:
                 k_norm = k_n
+                lc = lc_free
                 if gap < zero:
                     active = 1
                     sigma_n = -k_n * gap
@@ -213,6 +230,12 @@ def build(precision: str, bonded: bool):
                 if sliding == 0:
                     ct = scalar(2.0) * gamma * wp.sqrt(m_eff * k_t * lc)
                     ft = ft + ct * vt
+                if intact == 0:
+                    # A free contact neither glues (its damper must not pull a separating pair
+                    # together) nor exceeds Coulomb with its damper: the elastic history is kept
+                    # as the spring-only rule left it.
+                    fn = wp.max(fn, zero)
+                    ft = wp.clamp(ft, -mu * fn, mu * fn)
                 wp.atomic_min(min_gap, 0, gap)
                 if gap < -overlap_limit:
                     # far beyond what the law allows: the next steps may tunnel through

@@ -46,6 +46,7 @@ def build(precision: str, periodic: bool):
         node_body: wp.array(dtype=wp.int32),
         node_next: wp.array(dtype=wp.int32),
         body_kinematic: wp.array(dtype=wp.int32),
+        bond_segment: wp.array(dtype=wp.int32),
         grid_origin: vec2,
         inv_cell: scalar,
         nx: int,
@@ -67,6 +68,7 @@ def build(precision: str, periodic: bool):
         slot_tangential: wp.array(dtype=scalar),
         slot_bond: wp.array(dtype=wp.int32),
         slot_gap: wp.array(dtype=scalar),
+        slot_lc: wp.array(dtype=scalar),
         step_index: wp.array(dtype=wp.int32),
         # State out (per-step contact candidates, bond flags, log, status):
         c_partner: wp.array(dtype=wp.int32),
@@ -74,7 +76,9 @@ def build(precision: str, periodic: bool):
         c_gap: wp.array(dtype=scalar),
         c_normal: wp.array(dtype=vec2),
         c_arm_b: wp.array(dtype=vec2),
+        c_xi: wp.array(dtype=scalar),
         c_tangential: wp.array(dtype=scalar),
+        c_lc: wp.array(dtype=scalar),
         c_bond: wp.array(dtype=wp.int32),
         c_score: wp.array(dtype=scalar),
         bond_intact: wp.array(dtype=wp.int32),
@@ -130,13 +134,21 @@ def build(precision: str, periodic: bool):
             # break the bond for nothing, so bonded partners are projected on the edge's line.
             tol = scalar(PROJECTION_TOLERANCE)
             floor = -new_contact_limit
+            own_segment = int(-1)
             for m in range(slots):
                 if slot_partner[base + m] == b:
                     floor = wp.max(-penetration_limit, wp.min(slot_gap[base + m], scalar(0.0)) - new_contact_limit)
                     pb = slot_bond[base + m]
                     if pb >= 0:
                         if bond_intact[pb] != 0:
-                            tol = scalar(BONDED_PROJECTION_TOLERANCE)
+                            own_segment = bond_segment[pb]
+            # An intact bond stays on the segment it was made on: at a vertex where three
+            # subgrains meet, B's other edge through the same point is nearer in |gap| as soon
+            # as the face is loaded, and the bond would jump there (softer, sheared, weaker).
+            if own_segment >= 0:
+                if s != own_segment:
+                    continue
+                tol = scalar(BONDED_PROJECTION_TOLERANCE)
             if t < -tol or t > scalar(1.0) + tol:
                 continue
             if tol == scalar(PROJECTION_TOLERANCE):
@@ -177,17 +189,24 @@ def build(precision: str, periodic: bool):
                     c_normal[base + slot] = nrm
                     # the contact point on B, relative to B's centroid
                     c_arm_b[base + slot] = node_offset[s] + t * e
+                    # the projection's distance along S from its first node (m): a bond's
+                    # tangential gap is its change since the bond was made
+                    c_xi[base + slot] = t * seg_len
         if overflow > 0:
             wp.atomic_or(status, 0, STATUS_SLOT_OVERFLOW)
             wp.atomic_max(status, STATUS_NEEDED_SLOTS, n_found + overflow)
         # carry history over from last step's slots of the same partner
         for k in range(n_found):
             c_tangential[base + k] = scalar(0.0)
+            c_lc[base + k] = scalar(0.0)
             c_bond[base + k] = -1
             b = c_partner[base + k]
             for m in range(slots):
                 if slot_partner[base + m] == b:
                     c_tangential[base + k] = slot_tangential[base + m]
+                    if slot_gap[base + m] < scalar(0.0):
+                        # a loaded contact keeps its contact length (see contact_law.py)
+                        c_lc[base + k] = slot_lc[base + m]
                     bond = slot_bond[base + m]
                     if bond >= 0:
                         if bond_intact[bond] != 0:

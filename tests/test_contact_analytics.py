@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy.optimize import brentq
 from scenes import RHO, make, rect
 
 from gouge_warp.laws import ContactLaw
@@ -14,10 +15,25 @@ K = 1e15  # contact stiffness, Pa/m
 
 
 def spring_dashpot(mass_red, stiffness, damping):
-    """Contact duration (s) and restitution of a linear spring-dashpot (no force clamp)."""
+    """Contact duration (s) and restitution of a linear spring-dashpot whose force is clamped at
+    zero (a free contact never pulls): the bodies part when k x + c dx/dt reaches zero, with the
+    overlap x not yet closed, and fly apart freely. The duration is from the overlap opening to
+    its closing (gap crossing zero on the way out), as run_impact measures it."""
     w0 = math.sqrt(stiffness / mass_red)
     zeta = damping / (2 * math.sqrt(mass_red * stiffness))
-    return math.pi / (w0 * math.sqrt(1 - zeta**2)), math.exp(-zeta * math.pi / math.sqrt(1 - zeta**2)), zeta
+    wd = w0 * math.sqrt(1 - zeta**2)
+    if zeta == 0.0:
+        return math.pi / wd, 1.0, zeta
+    # overlap x(t) = (v0 / wd) exp(-zeta w0 t) sin(wd t) for v0 = 1; force / k = x + (2 zeta / w0) dx/dt
+    def x(t):
+        return math.exp(-zeta * w0 * t) * math.sin(wd * t) / wd
+
+    def xdot(t):
+        return math.exp(-zeta * w0 * t) * (math.cos(wd * t) - zeta * w0 * math.sin(wd * t) / wd)
+
+    t_part = brentq(lambda t: x(t) + 2 * zeta / w0 * xdot(t), 0.5 * math.pi / wd, math.pi / wd)
+    v_out = -xdot(t_part)
+    return t_part + x(t_part) / v_out, v_out, zeta
 
 
 def run_impact(model, sim, state, control, gap_fn, vel_fn, max_steps=20000):

@@ -3,7 +3,7 @@ Love-Weber subgrain stress; atomic writes."""
 
 import numpy as np
 import pytest
-import pyvista as pv
+pv = pytest.importorskip("pyvista")
 from scenes import make, rect
 from test_io_checkpoint import A, bonded_scene
 
@@ -126,7 +126,7 @@ def test_contact_line_across_the_periodic_seam_is_short():
     b.add_body(rect(0.5 * A - 2e-8, 0.1 * A, A, A), velocity=(-0.05, 0.0))
     b.set_domain(0, -3 * A, period, 3 * A)
     model, sim, state, control = make(b, "cpu", gamma=0.3, mu_p=0.5)
-    sim.run(state, control, 20)
+    sim.run(state, control, 5)  # still pressed together (they part, force-free, by step 19)
     q = state.body_q.numpy()
     assert abs(q[0, 0] - q[1, 0]) > 0.5 * period  # the centroids sit on both sides of the seam
     p = fields.pair_forces(model, state, "free")

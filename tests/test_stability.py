@@ -2,8 +2,8 @@
 impacts, slivers, breakage cascades, the periodic seam at speed, run folders after a failure,
 and (slow, ``-m slow``) a 1e6-step run.
 
-Tests marked xfail document a check the engine still lacks (see each reason); they turn into
-passes once the engine has it (strict=False).
+The energy tests use no xfail: the undamped checks that failed before the conservative law
+(bonds on their own segment, fixed contact lengths, a total tangential gap for bonds) pass.
 """
 
 import functools
@@ -204,11 +204,11 @@ def _surface_below(target, x):
     return shapely.Polygon(target).intersection(shapely.LineString([(x, -1.0), (x, 1.0)])).bounds[3]
 
 
-def _impact(device, target, projectile, velocity, gamma, mu):
+def _impact(device, target, projectile, velocity, gamma, mu, dt_safety=0.2):
     b = ModelBuilder()
     b.add_body(projectile, velocity=velocity, name="projectile")
     b.add_wall(target, name="target")
-    return make(b, device, gamma=gamma, mu_p=mu)
+    return make(b, device, dt_safety=dt_safety, gamma=gamma, mu_p=mu)
 
 
 @pytest.mark.parametrize("gamma, mu", [(0.0, 0.0), (0.3, 0.5)])
@@ -216,9 +216,13 @@ def _impact(device, target, projectile, velocity, gamma, mu):
 def test_fast_impact_bounces_without_tunnelling_or_energy_gain(device, case, gamma, mu):
     target, projectile = IMPACTS[case]
     assert shapely.Polygon(target).distance(shapely.Polygon(projectile)) > 1e-7  # no overlap to start with
-    model, sim, state, control = _impact(device, target, projectile, (0.0, -100.0), gamma, mu)
+    # Undamped, the energy error is the integrator's at the impact (the contact stiffness
+    # switches on mid-step), O(dt^2): a square's face on the wall gains 1.1 % at dt_safety 0.4,
+    # 0.34 % at 0.2, -0.02 % at 0.1. So the energy check runs at 0.1.
+    dt_safety = 0.1 if gamma == 0.0 and mu == 0.0 else 0.2
+    model, sim, state, control = _impact(device, target, projectile, (0.0, -100.0), gamma, mu, dt_safety)
     e0 = kinetic_energy(model, state)
-    sim.run(state, control, 2000)  # ~0.6 us: in, bounce, out
+    sim.run(state, control, int(2000 * 0.2 / dt_safety))  # ~0.6 us: in, bounce, out
     q = state.body_q.numpy()
     final = shapely.Polygon(model.body_vertices_world(q)[0])
     # no tunnelling: at most a contact-sized overlap (it may have bounced onto a neighbouring
@@ -377,10 +381,9 @@ def test_periodic_seam_crossed_at_high_speed_by_many_bodies(device):
 
 
 # -- energy: what the engine does not conserve yet --------------------------------------------------
-def _tilted_block_force(device, neighbour_gap_over_detection):
-    """Net contact force on a block whose bottom-left corner is 10 nm into a floor while its
-    bottom-right corner hovers at the given fraction of the detection distance."""
-    pen = 10e-9
+def _tilted_block(device, neighbour_gap_over_detection, pen=10e-9):
+    """A block whose bottom-left corner is `pen` into a floor while its bottom-right corner hovers
+    at the given fraction of the detection distance; returns (model, sim, state, control, th)."""
     probe = ModelBuilder()
     probe.add_wall(rect(0, -A / 2, 6 * A, A), name="floor")
     probe.add_body(rect(0, A / 2, A, A), name="block")
@@ -391,16 +394,35 @@ def _tilted_block_force(device, neighbour_gap_over_detection):
     b = ModelBuilder()
     b.add_wall(rect(0, -A / 2, 6 * A, A), name="floor")
     b.add_body(corner @ np.array([[c, s], [-s, c]]) + [-A / 2, -pen], name="block")
-    model, sim, state, control = make(b, device, gamma=0.0, mu_p=0.0)
+    return (*make(b, device, gamma=0.0, mu_p=0.0), th, detection)
+
+
+def test_loaded_corner_keeps_its_force_when_the_neighbour_node_leaves_detection(device):
+    """A corner pressed into a floor while its neighbour node hovers within detection: the block
+    is then tilted about that corner until the neighbour is out of range. The contact length of
+    a loaded contact is kept, so the corner's force does not jump (it halved or doubled with the
+    neighbour's state before the conservative law)."""
+    model, sim, state, control, th, detection = _tilted_block(device, 0.99)
     sim.step(state, control)
-    return float(state.body_f_last.numpy()[1, 1])
+    inside = float(state.body_f_last.numpy()[1, 1])
+    # tilt about the pressed corner (-A/2, -10 nm) by the angle that lifts the neighbour by
+    # 0.02 x detection, keeping the corner's depth
+    dth = math.asin((1.01 * detection + 10e-9) / A) - th
+    q = state.body_q.numpy().copy()
+    pivot = np.array([-A / 2, -10e-9])
+    c, s = math.cos(dth), math.sin(dth)
+    r = q[1, :2] - pivot
+    q[1, :2] = pivot + [c * r[0] - s * r[1], s * r[0] + c * r[1]]
+    q[1, 2] += dth
+    state.body_q.assign(q)
+    state.body_qd.zero_()
+    from gouge_warp.simulator import update_node_frames
 
-
-def test_corner_force_is_continuous_when_the_neighbour_node_leaves_detection(device):
-    inside = _tilted_block_force(device, 0.99)
-    outside = _tilted_block_force(device, 1.01)
+    update_node_frames(model, state)
+    sim.step(state, control)
+    outside = float(state.body_f_last.numpy()[1, 1])
     assert inside > 0
-    assert outside == pytest.approx(inside, rel=0.05)  # 2e-9 rad of tilt apart
+    assert outside == pytest.approx(inside, rel=0.05)
 
 
 def _vibrating_grain(device, gamma=0.0, mu=0.0, spin=0.0, noise=0.5, seed=0, drift=(3.0, -2.0)):
@@ -421,18 +443,62 @@ def _vibrating_grain(device, gamma=0.0, mu=0.0, spin=0.0, noise=0.5, seed=0, dri
     return b.finalize(law, device=device)
 
 
-@pytest.mark.xfail(reason="an intact, undamped bonded Voronoi grain gains energy (x4 in 8000 steps at dt_safety "
-                          "0.5, still +24 % in 80000 steps at 0.1, less with a softer k_t): the tangential part of "
-                          "kernels/contact_law.py is not conservative (relative velocity and force couple taken at "
-                          "two points, P and its projection; bonded nodes at shared vertices also switch between "
-                          "the two partner edges that meet there)", strict=False)
-def test_undamped_bonded_grain_keeps_its_energy(device):
-    model = _vibrating_grain(device)
-    sim = Simulator(model, check_interval=100)
-    state, control = model.state(), model.control()
+def staggered_energy(model, sim, state, control) -> float:
+    """Total energy (J/m) for the symplectic Euler step: the kinetic energy of the velocities
+    after a step (they live half a step after the positions) plus the mean of the elastic
+    energies before and after the next step. It takes one more step. The plain sum of the kinetic
+    energy and the last step's spring energy is half a step out of phase and swings by O(omega dt)
+    where this swings by O((omega dt)^2)."""
+    u0, k = elastic_energy(model, state), kinetic_energy(model, state)
+    sim.step(state, control)
+    return k + 0.5 * (u0 + elastic_energy(model, state))
+
+
+def energy_record(model, sim, state, control, steps, samples):
+    """E / E0 at `samples` times over `steps` steps, E0 the initial kinetic energy (no spring is
+    loaded at the start)."""
     e0 = kinetic_energy(model, state)
-    sim.run(state, control, 8000)
-    assert total_energy(model, state) < 1.05 * e0
+    out = []
+    for _ in range(samples):
+        sim.run(state, control, steps // samples - 1)
+        out.append(staggered_energy(model, sim, state, control) / e0)
+    return np.array(out)
+
+
+def energy_drift(record, window=8):
+    """Relative change of the mean energy between the first and the last `window` samples: the
+    gain or loss of the run, with the integrator's O((omega dt)^2) swing averaged out."""
+    return float(record[-window:].mean() / record[:window].mean() - 1.0)
+
+
+def test_undamped_bonded_grain_keeps_its_energy(device):
+    """36 bonded subgrains vibrating, undamped and frictionless, 1e5 steps at the default
+    dt_safety. Before the conservative law (3d20b56) the energy went x4 in 8000 steps (bonds
+    jumping between the two edges of a triple junction); with the incremental tangential gap
+    it still crept up by 3 % over 1e5 steps."""
+    model = _vibrating_grain(device, drift=(0.0, 0.0))  # it must not leave its grid in 1e5 steps
+    sim = Simulator(model, check_interval=1000)
+    state, control = model.state(), model.control()
+    record = energy_record(model, sim, state, control, 100_000, 40)
+    print(f"\nundamped bonded grain on {device}: E/E0 {record.min():.4f}..{record.max():.4f}, "
+          f"drift {energy_drift(record):+.2e}")
+    assert state.bond_intact.numpy()[: model.n_bonds].all()
+    assert abs(energy_drift(record)) < 5e-3
+    assert record.max() < 1.1  # the swing of the integrator at dt_safety 0.7, not a growth
+
+
+def test_frictionless_packing_keeps_its_energy_at_a_small_step(device):
+    """Nine hexagons rattling in a box, undamped and frictionless, 1e5 steps at dt_safety 0.1.
+
+    The law is conservative: what is left is the integrator's error at impacts (a stiffness that
+    switches on mid-step), which shrinks with dt: at the default dt_safety 0.7 the same run
+    ends 1.8 % up, at 0.35 1.7 % down, at 0.1 within 0.05 % (docs/model.md)."""
+    model = _frictionless_box(device)
+    sim = Simulator(model, dt_safety=0.1, check_interval=1000)
+    state, control = model.state(), model.control()
+    record = energy_record(model, sim, state, control, 100_000, 40)
+    print(f"\nfrictionless box on {device}: E/E0 {record.min():.5f}..{record.max():.5f}")
+    assert np.abs(record - 1.0).max() < 5e-3
 
 
 # -- run folders ------------------------------------------------------------------------------------
@@ -575,9 +641,6 @@ def test_long_run_free_grain_keeps_its_momentum(device):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="since the single contact point (contact_law.py) the spin is kept to 1e-6 over 1e6 steps, "
-                          "but the energy still creeps up: +0.29 % over 1e6 steps at 2e4 rad/s (it was +1.3 % with "
-                          "two contact points), attributed to the non-conservative contact-length rule", strict=False)
 def test_long_run_free_spinning_grain_gains_no_energy_and_keeps_its_spin(device):
     run = _spinning_grain_long_run(device)
     assert run["energy"].max() < 1.0 + 1e-4  # no growth once nothing moves inside the grain
@@ -590,23 +653,18 @@ def _frictionless_box(device):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="undamped runs gain energy: free contacts through the contact-length jump (see "
-                          "test_corner_force_is_continuous_when_the_neighbour_node_leaves_detection), bonded grains "
-                          "through the bonded branch (see test_undamped_bonded_grain_keeps_its_energy)", strict=False)
 @pytest.mark.parametrize("scene", ["frictionless box", "undamped bonded grain"])
 def test_long_run_without_damping_does_not_gain_energy(device, scene):
-    model = _frictionless_box(device) if scene == "frictionless box" else _vibrating_grain(device, drift=(0.0, 0.0))
-    sim = Simulator(model, check_interval=1000)
+    """The 1e5-step checks above over LONG steps: the bonded grain at the default dt_safety, the
+    box at 0.1 (see test_frictionless_packing_keeps_its_energy_at_a_small_step for why)."""
+    box = scene == "frictionless box"
+    model = _frictionless_box(device) if box else _vibrating_grain(device, drift=(0.0, 0.0))
+    sim = Simulator(model, dt_safety=0.1 if box else 0.7, check_interval=1000)
     state, control = model.state(), model.control()
-    e0 = kinetic_energy(model, state)
-    worst = 0.0
     t0 = time.perf_counter()
-    try:
-        for _ in range(LONG // 10_000):
-            sim.run(state, control, 10_000)
-            worst = max(worst, total_energy(model, state) / e0)
-    finally:
-        worst = max(worst, total_energy(model, state) / e0)  # nan after a blow-up
-        print(f"\nlong run on {device}, {scene}: {state.step} steps in {time.perf_counter() - t0:.0f} s, "
-              f"largest E/E0 {worst:.4f}")
-    assert worst < 1.02
+    record = energy_record(model, sim, state, control, LONG, LONG // 10_000)
+    print(f"\nlong run on {device}, {scene}: {state.step} steps in {time.perf_counter() - t0:.0f} s, "
+          f"E/E0 {record.min():.5f}..{record.max():.5f}, drift {energy_drift(record):+.2e}")
+    assert abs(energy_drift(record)) < 5e-3
+    if box:
+        assert np.abs(record - 1.0).max() < 5e-3
