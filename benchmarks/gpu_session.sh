@@ -4,6 +4,8 @@
 #   call 1 (carry .gpu/a):  mkdir -p /tmp/wparts && cp .gpu/a/part_* /tmp/wparts/
 #   call 2 (carry .gpu/b):  GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh main
 #   call 3..:               GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh poll 560
+# or, for the reference runs alone: REFS="shear oedometer" REF_WALL=540 ... gpu_session.sh refs,
+# then ... gpu_session.sh resume (same warm machine) to continue them.
 # `main` installs Warp and this tree, checks the CUDA path on a quick Brazilian run (and stops
 # there if it fails), measures throughput on an otherwise idle GPU, starts the reference runs
 # in the background (setsid: they outlive the call, not the machine), then runs the CUDA tests
@@ -68,6 +70,15 @@ pack() {  # every run folder without its checkpoints, one archive each, and one 
   ls -la "$OUT"
 }
 
+pack_checkpoints() {  # the newest checkpoint of each unfinished run, to resume it elsewhere
+  for r in "$RUNS"/*-reference; do
+    [ -f "$r/summary.json" ] && continue
+    c=$(ls -t "$r"/checkpoints/* 2>/dev/null | head -n 1)
+    [ -n "$c" ] && tar -czf "$OUT/$(basename "$r")-checkpoint.tgz" -C "$RUNS" "$(basename "$r")/checkpoints/$(basename "$c")"
+  done
+  ls -la "$OUT"
+}
+
 wait_until() {  # $1: seconds since the call started; returns early once no reference run is running
   while [ "$(elapsed)" -lt "$1" ]; do
     if ! pgrep -f "gouge_warp run" >/dev/null && ! pgrep -f "speed_vs_error" >/dev/null; then break; fi
@@ -110,6 +121,36 @@ case "${1:-main}" in
     echo "restart tolerance rc=$? at $(elapsed) s"; tail -n 14 "$LOGS/restart.log"
     wait_until "${MAIN_END:-560}"
     progress; pack ;;
+  refs)
+    # REFS="shear oedometer": set up (unless already there), check the CUDA tests of this tree,
+    # start the named reference runs in the background with max_wall_time_s = REF_WALL and
+    # checkpoints every 60 s, wait, and pack them with their newest checkpoint (a later call's
+    # `resume` mode continues them on the same warm machine; a later session resumes them from
+    # the packed checkpoint).
+    if ! PYTHONPATH=/tmp/gpusite python3 -c "import warp" 2>/dev/null; then
+      setup > "$LOGS/setup.log" 2>&1 || { cat "$LOGS/setup.log"; exit 1; }
+    fi
+    install_tree && env_on
+    for r in ${REFS:-shear oedometer}; do
+      p=""; [ "$r" = brazilian ] && p="--preset reference"
+      setsid nohup bash -c "python3 -m gouge_warp run $r $p --device $DEV --set vtk=false --set checkpoint_every_s=60 \
+        --set max_wall_time_s=$REF_WALL --out $RUNS/$r-reference --quiet > $RUNS/$r.out 2>&1" < /dev/null > /dev/null 2>&1 &
+    done
+    sleep 2; echo "reference runs started at $(elapsed) s"
+    GOUGE_WARP_TEST_DEVICES=$DEV timeout $TESTS_T python3 -m pytest -q -p no:cacheprovider -k cuda tests/ \
+      > "$LOGS/tests.log" 2>&1
+    echo "tests rc=$? at $(elapsed) s"; tail -n 5 "$LOGS/tests.log"
+    wait_until "${MAIN_END:-560}"
+    progress; pack; pack_checkpoints ;;
+  resume)
+    cd /tmp/tree 2>/dev/null; env_on
+    for r in "$RUNS"/*-reference; do
+      [ -f "$r/summary.json" ] && continue
+      setsid nohup bash -c "python3 -m gouge_warp resume $r --set max_wall_time_s=$REF_WALL --quiet \
+        >> $r.out 2>&1" < /dev/null > /dev/null 2>&1 &
+    done
+    sleep 2; wait_until "${MAIN_END:-560}"
+    progress; pack; pack_checkpoints ;;
   poll)
     cd /tmp/tree 2>/dev/null; env_on
     wait_until "${2:-560}"

@@ -75,7 +75,8 @@ def model_fingerprint(model) -> dict:
         geometry_sha256=_digest(model.node_local_np, model.body_node_start_np, model.node_body_np,
                                 model.body_kinematic_np, model.body_grain_np, model.q0_np, model.body_mass_np,
                                 model.body_inertia_np),
-        bonds_sha256=_digest(model.bond_node_np, model.bond_partner_np, model.bond_gap0_np),
+        bonds_sha256=_digest(model.bond_node_np, model.bond_partner_np, model.bond_gap0_np, model.bond_segment_np,
+                             model.bond_lc_np, model.bond_xi0_np),
         law_sha256=hashlib.sha256(json.dumps(model.law.kernel_constants(), sort_keys=True).encode()).hexdigest(),
     )
 

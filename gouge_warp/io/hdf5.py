@@ -199,6 +199,9 @@ class RunFile:
         put("bond_body_a", model.bond_body_a_np, "1", "body of the bond's node")
         put("bond_body_b", model.bond_body_b_np, "1", "partner body of the bond")
         put("bond_gap0", model.bond_gap0_np, "m", "reference gap of each bond")
+        put("bond_segment", model.bond_segment_np, "1", "partner segment (its first node) each bond was made on")
+        put("bond_lc", model.bond_lc_np, "m", "contact length of each bond, fixed when it was made")
+        put("bond_xi0", model.bond_xi0_np, "m", "initial position of each bond's projection along its segment")
         q0 = model.q0_np[model.bond_body_a_np]
         put("bond_position0", q0[:, :2] + model.node_local_np[model.bond_node_np], "m",
             "initial world position of each bond's node")
