@@ -165,7 +165,8 @@ class Simulator:
             m.body_inv_mass, m.body_inv_inertia, m.body_kinematic, T.vec2(*m.gravity), s(m.period_x0), s(m.period),
             s(m.runaway_step), s(dt),
             control.wall_velocity, control.wall_mode, control.wall_force, control.wall_mass, control.wall_damping,
-            state.body_q, state.body_qd, state.body_f, state.body_f_last, state.step_index, state.sim_time,
+            state.body_q, state.body_qd, state.body_f, state.body_f_last, state.body_f_sum, state.step_index,
+            state.sim_time,
             state.status,
         ]))
         launches.append((frames, m.n_nodes, [m.node_body, m.node_local, m.node_normal_local, state.body_q, s(dt),

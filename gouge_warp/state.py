@@ -25,7 +25,7 @@ from .kernels.types import STATUS_SIZE
 
 # State arrays a checkpoint must hold to continue a run identically (everything a step reads).
 HISTORY_FIELDS = (
-    "body_q", "body_qd", "body_f", "body_f_last", "build_q", "cell_count", "cell_items", "rebuild_flag",
+    "body_q", "body_qd", "body_f", "body_f_last", "body_f_sum", "f_sum_start", "build_q", "cell_count", "cell_items", "rebuild_flag",
     "slot_partner", "slot_tangential", "slot_bond", "slot_fn", "slot_ft", "slot_lc", "slot_gap",
     "bond_intact", "event_count", "event_bond", "event_step", "event_mode",
     "step_index", "sim_time", "status", "min_gap", "node_offset", "node_normal",
@@ -43,6 +43,9 @@ class State:
         self.body_qd = wp.array(model.qd0_np, dtype=v3, device=d)
         self.body_f = wp.zeros(n, dtype=v3, device=d)
         self.body_f_last = wp.zeros(n, dtype=v3, device=d)
+        # sum of the resultants since the last reset_mean_force, and the step of that reset
+        self.body_f_sum = wp.zeros(n, dtype=v3, device=d)
+        self.f_sum_start = wp.zeros(1, dtype=wp.int32, device=d)
         self.node_offset = wp.zeros(nn, dtype=v2, device=d)
         self.node_normal = wp.zeros(nn, dtype=v2, device=d)
         # committed contact history
@@ -121,6 +124,17 @@ class State:
             if tuple(src.shape) != tuple(dst.numpy().shape):
                 raise ValueError(f"checkpoint field {name!r} has shape {src.shape}, the model needs {dst.shape}")
             dst.assign(wp.array(src, dtype=dst.dtype, device=dst.device))
+
+    def mean_force(self) -> np.ndarray:
+        """Mean resultant (fx, fy, torque) of every body over the steps since the last
+        reset_mean_force (N/m, N): a wall's reaction averaged over a record, not one step's."""
+        n = self.step - int(self.f_sum_start.numpy()[0])
+        total = self.body_f_sum.numpy().astype(np.float64)
+        return total / n if n > 0 else self.body_f_last.numpy().astype(np.float64)
+
+    def reset_mean_force(self) -> None:
+        self.body_f_sum.zero_()
+        self.f_sum_start.assign(np.array([self.step], dtype=np.int32))
 
     def breakage_events(self) -> dict[str, np.ndarray]:
         """The breakage log so far: bond id, step and mode (1 tension, 2 shear, 3 lost)."""

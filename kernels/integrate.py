@@ -6,7 +6,7 @@ velocity-driven (the imposed velocity) or force-driven (a stress servo: the wall
 and obeys M dv/dt = F_contact + F_target - c v). Rotation of walls is always imposed.
 
 The kernel also: keeps the last step's resultant force per body (the wall reactions that scenes
-record), zeroes the accumulator for the next step, wraps positions across a periodic seam, flags
+record) and its running sum (for means over a record), zeroes the accumulator for the next step, wraps positions across a periodic seam, flags
 non-finite or runaway bodies, and advances the device-side step counter and clock.
 """
 
@@ -48,6 +48,7 @@ def build(precision: str, periodic: bool):
         body_qd: wp.array(dtype=vec3),
         body_f: wp.array(dtype=vec3),
         body_f_last: wp.array(dtype=vec3),
+        body_f_sum: wp.array(dtype=vec3),
         step_index: wp.array(dtype=wp.int32),
         sim_time: wp.array(dtype=scalar),
         status: wp.array(dtype=wp.int32),
@@ -55,6 +56,7 @@ def build(precision: str, periodic: bool):
         b = wp.tid()
         f = body_f[b]
         body_f_last[b] = f
+        body_f_sum[b] = body_f_sum[b] + f  # a record's mean force (State.mean_force)
         body_f[b] = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
         q = body_q[b]
         v = body_qd[b]

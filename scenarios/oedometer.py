@@ -2,7 +2,8 @@
 (SCENARIOS.md B).
 
 The bottom and side walls are fixed; the top wall moves down. The vertical stress is the
-resisting force on the top wall over the box width (Pa). The vertical strain is measured from
+resisting force on the top wall over the box width (Pa), averaged over the steps of each record
+(one step's force rings with the packing's vibration). The vertical strain is measured from
 the *zero-load height* h0: the wall's height at the start of the stretch of records over which
 the vertical stress has stayed above ``contact_stress``, once that stretch is longer than
 ``load_confirm_strain`` of wall travel ("loaded"). Until then, and again if the stress falls
@@ -134,7 +135,9 @@ class OedometerScene(Scene):
         return float(q[self.top, 1] - self.model.q0_np[self.top, 1] + self.L)
 
     def record(self) -> dict:
-        f = self.state.body_f_last.numpy()
+        # the mean over the record's steps: one step's force rings with the packing's vibration
+        f = self.state.mean_force()
+        self.state.reset_mean_force()
         h = self._wall_height()
         self.stress = float(f[self.top, 1]) / self.L
         if self.stress > self.config["contact_stress"]:
