@@ -3,7 +3,9 @@
 The platens are rigid walls moving toward each other, each at ``platen_velocity``. Optionally
 two lateral walls apply a confining stress (a force servo on their x motion). Recorded: the
 equivalent stress sigma_eq = axial force / D (Pa; the force is per metre of depth), the axial
-strain (shortening of the vertical diameter / D, read from the platen positions), damage, and
+strain (platen gap shortening / D), the diameter strain (shortening of the loaded diameter
+between the two pole nodes / its length: the platen gap also holds the two pole overlaps; the
+Young modulus comes from it, the platen one is reported beside it), damage, and
 the number of broken bonds. Failure is the first stress drop of more than
 ``failure_drop`` (a fraction) below the running peak: the diametral strength is that peak and the
 first-failure strain its strain. Loading goes on for ``post_failure_strain`` times the failure
@@ -47,10 +49,10 @@ class BrazilianScene(Scene):
         "tiny": dict(disc_diameter=100e-6, subgrain_size=10e-6),
     }
     default_preset = "quick"
-    persist = ("gap0", "peak", "peak_strain", "first_break_strain", "failed", "failure_record", "widths", "strain",
+    persist = ("gap0", "pole_top", "pole_bottom", "diameter0", "peak", "peak_strain", "first_break_strain", "failed", "failure_record", "widths", "strain",
                "sigma", "snap_before")
     series_columns = {
-        "time": "s", "axial_strain": "-", "sigma_eq": "Pa", "force_top": "N/m", "force_bottom": "N/m",
+        "time": "s", "axial_strain": "-", "diameter_strain": "-", "sigma_eq": "Pa", "force_top": "N/m", "force_bottom": "N/m",
         "damage": "-", "broken_bonds": "-", "lateral_stress": "Pa", "kinetic_energy": "J/m",
     }
 
@@ -92,12 +94,20 @@ class BrazilianScene(Scene):
             # servo mass from the disc's stiffness: the lateral wall's own period under the
             # contact stiffness of the disc's side stays 20x the critical step
             k_side = 2 * self.law.k_n * c["subgrain_size"]
-            mass = k_side * (20 * self.sim.dt) ** 2
+            # in critical time steps, not steps (tied to dt the mass went as dt^2, as the shear
+            # servo's did): 14 dt_crit is the 20 steps it was at the default dt_safety 0.7
+            mass = k_side * (14 * self.model.dt_critical) ** 2
             force = c["confinement_stress"] * D
             self.control.set_servo(self.lateral[0], force_x=force, mass=mass, damping=2 * math.sqrt(mass * k_side))
             self.control.set_servo(self.lateral[1], force_x=-force, mass=mass, damping=2 * math.sqrt(mass * k_side))
         self.D = D
         self.gap0 = self._platen_gap()
+        # the pole nodes: the disc's highest and lowest contour nodes at the start
+        y_nodes = self._node_y()
+        dyn_nodes = np.flatnonzero(self.model.body_kinematic_np[self.model.node_body_np] == 0)
+        self.pole_top = int(dyn_nodes[np.argmax(y_nodes[dyn_nodes])])
+        self.pole_bottom = int(dyn_nodes[np.argmin(y_nodes[dyn_nodes])])
+        self.diameter0 = self._diameter()
         self.peak = 0.0
         self.peak_strain = 0.0
         self.first_break_strain = float("nan")
@@ -116,6 +126,16 @@ class BrazilianScene(Scene):
         if self.snap_before is not None:
             self.snap_before = tuple(np.array(x, dtype=float) for x in self.snap_before)
 
+    def _node_y(self) -> np.ndarray:
+        q = self.state.body_q.numpy()
+        return q[self.model.node_body_np, 1] + self.state.node_offset.numpy()[:, 1]
+
+    def _diameter(self) -> float:
+        """Length of the loaded diameter (m): the pole nodes' vertical distance. Unlike the
+        platen gap it leaves out the two penalty overlaps at the poles."""
+        y = self._node_y()
+        return float(y[self.pole_top] - y[self.pole_bottom])
+
     def _platen_gap(self) -> float:
         q = self.state.body_q.numpy()
         return float(q[self.top, 1] - q[self.bottom, 1])
@@ -128,6 +148,7 @@ class BrazilianScene(Scene):
         f = self.state.body_f_last.numpy()
         ft, fb = float(f[self.top, 1]), -float(f[self.bottom, 1])  # compressive reactions (N/m)
         self.strain = (self.gap0 - self._platen_gap()) / self.D
+        diameter_strain = (self.diameter0 - self._diameter()) / self.diameter0
         self.sigma = 0.5 * (ft + fb) / self.D
         broken = self.broken_bonds()
         if broken and math.isnan(self.first_break_strain):
@@ -144,7 +165,8 @@ class BrazilianScene(Scene):
             lateral = -float(f[self.lateral[0], 0]) / self.D
         self.widths.append((self.sigma, self._contact_width()))
         ke = self.kinetic_energy()
-        return dict(time=self.steps * self.sim.dt, axial_strain=self.strain, sigma_eq=self.sigma, force_top=ft,
+        return dict(time=self.steps * self.sim.dt, axial_strain=self.strain, diameter_strain=diameter_strain,
+                    sigma_eq=self.sigma, force_top=ft,
                     force_bottom=fb, damage=self.damage.sample(self.state), broken_bonds=broken,
                     lateral_stress=lateral, kinetic_energy=ke)
 
@@ -186,16 +208,24 @@ class BrazilianScene(Scene):
     # -- products -------------------------------------------------------------------------------
     def summary(self, series: SeriesWriter) -> dict:
         strain, sigma = series.array("axial_strain"), series.array("sigma_eq")
+        diameter = series.array("diameter_strain")
         if self.failure_record is not None:  # the modulus comes from the curve before failure
             strain, sigma = strain[: self.failure_record], sigma[: self.failure_record]
+            diameter = diameter[: self.failure_record]
         alpha = self.config["loaded_half_angle"] or self.measured_half_angle
         self.half_angle = alpha
-        e = young_modulus_hondros(strain, sigma, alpha, self.config["poisson_ratio"])
+        # the modulus from the loaded diameter itself; the platen gap adds the two penalty
+        # overlaps at the poles (a third of the shortening at 40 % of the peak), which ties the
+        # modulus to k_n: reported beside it
+        e = young_modulus_hondros(diameter, sigma, alpha, self.config["poisson_ratio"])
+        e_platen = young_modulus_hondros(strain, sigma, alpha, self.config["poisson_ratio"])
         return dict(
             diametral_strength_pa=self.peak, first_failure_strain=self.peak_strain, failed=self.failed,
             first_break_strain=self.first_break_strain, young_modulus_pa=e["young_modulus_pa"],
-            young_modulus_assumptions=e["assumptions"] | dict(fit_strain_from=e["fit_strain_from"],
-                                                              fit_strain_to=e["fit_strain_to"]),
+            young_modulus_platen_pa=e_platen["young_modulus_pa"],
+            young_modulus_assumptions=e["assumptions"] | dict(
+                strain="loaded diameter (pole nodes)", fit_strain_from=e["fit_strain_from"],
+                fit_strain_to=e["fit_strain_to"]),
             final_damage=float(series.array("damage")[-1]) if len(series.rows) else 0.0,
             n_subgrains=self.model.n_dynamic, n_bonds=self.model.n_bonds,
             n_bond_pairs=self.model.n_bond_pairs, d_over_D=self.config["subgrain_size"] / self.D,

@@ -29,6 +29,11 @@ def test_brazilian_products(tmp_path):
     for name in ("stress_strain.png", "damage_strain.png", "disc_final.png", "run.h5", "snapshots.pvd", "run.log"):
         assert (out / name).exists(), name
     assert summary["diametral_strength_pa"] > 0
+    # the platen gap holds the two pole overlaps on top of the diameter's own shortening
+    data = np.genfromtxt(out / "series.csv", delimiter=",", names=True)
+    loaded = data["sigma_eq"] > 0.2 * summary["diametral_strength_pa"]
+    assert np.all(data["diameter_strain"][loaded] < data["axial_strain"][loaded])
+    assert summary["young_modulus_pa"] > summary["young_modulus_platen_pa"]
 
 
 def test_resume_continues_identically(tmp_path, monkeypatch):
