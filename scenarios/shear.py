@@ -20,7 +20,8 @@ recorded and summarised (RMS and max over the shear phase).
 
 Friction mu = tau / sigma_N with tau the shear reaction on the top block over L and sigma_N the
 measured normal stress; compaction is the loss of layer thickness since the start of shear over
-that thickness; the inertial number I = gamma_dot d50 sqrt(rho / sigma_N), gamma_dot = V3 / h.
+that thickness; the inertial number I = gamma_dot d50 sqrt(rho / sigma_N), gamma_dot = V3 / h, for
+the mean free thickness h and for the gap between the tooth tips (where shear localises).
 """
 
 from __future__ import annotations
@@ -78,11 +79,12 @@ class ShearScene(Scene):
     series_columns = {
         "time": "s", "phase": "-", "shear_displacement": "m", "friction": "-", "shear_stress": "Pa",
         "normal_stress": "Pa", "target_stress": "Pa", "servo_error": "Pa", "layer_thickness": "m",
-        "compaction": "-", "damage": "-", "damage_relative": "-", "inertial_number": "-", "broken_bonds": "-",
+        "compaction": "-", "damage": "-", "damage_relative": "-", "inertial_number": "-",
+        "inertial_number_tip_gap": "-", "broken_bonds": "-",
     }
     PHASES = ("approach", "ramp", "hold", "shear")
     persist = ("phase", "t", "t_phase", "disp", "h_shear", "hold_ref", "sigma", "target", "errors",
-               "max_inertial", "map_disps", "damage_reference")
+               "max_inertial", "max_inertial_tip", "map_disps", "damage_reference")
 
     @property
     def damage_reference(self):
@@ -140,6 +142,13 @@ class ShearScene(Scene):
         self.target = 0.0
         self.errors: list[float] = []
         self.max_inertial = 0.0
+        self.max_inertial_tip = 0.0
+        # The gap between the tooth tips (where the shear localises, so its strain rate is the
+        # higher one) is the mean free thickness less a constant set by the teeth (docs/geometry.md);
+        # a sample without teeth has none.
+        layer = s.info.get("layer", {})
+        self.tip_gap_offset = (float(layer["layer_thickness"] - layer["tip_to_tip"])
+                               if "tip_to_tip" in layer else 0.0)
         self.steps_per_record = max(1, int(round(c["record_displacement"] / (c["shear_velocity"] * self.sim.dt))))
         try:
             self.map_disps = sorted(float(v) for v in str(c["map_displacements"]).split(",") if v.strip())
@@ -184,7 +193,7 @@ class ShearScene(Scene):
                    compaction=(self.h_shear - h) / self.h_shear if self.h_shear else 0.0,
                    damage=self.damage.sample(self.state),
                    damage_relative=self.damage.sample(self.state, relative=True) if self.h_shear else 0.0,
-                   inertial_number=float("nan"),
+                   inertial_number=float("nan"), inertial_number_tip_gap=float("nan"),
                    broken_bonds=self.broken_bonds())
         if self.phase == "shear":
             self.errors.append(err)
@@ -195,6 +204,11 @@ class ShearScene(Scene):
                     self.log.warning("inertial number %.2e exceeds 1e-3 at %.3g m of shear: not quasi-static",
                                      inertial, self.disp)
                 self.max_inertial = max(self.max_inertial, inertial)
+                h_tip = h - self.tip_gap_offset
+                if h_tip > 0:
+                    inertial_tip = (c["shear_velocity"] / h_tip) * c["d50"] * math.sqrt(c["density"] / self.sigma)
+                    row["inertial_number_tip_gap"] = inertial_tip
+                    self.max_inertial_tip = max(self.max_inertial_tip, inertial_tip)
             while self.map_disps and self.disp >= self.map_disps[0] - 1e-12:
                 self._maps(self.map_disps.pop(0))
         self._advance_phase(h)
@@ -287,6 +301,8 @@ class ShearScene(Scene):
                         final_damage=float(dmg[-1]),
                         final_damage_relative=float(series.array("damage_relative")[-1]),
                         max_inertial_number=self.max_inertial,
+                        max_inertial_number_tip_gap=self.max_inertial_tip,
+                        tip_gap_at_shear_start_m=self.h_shear - self.tip_gap_offset,
                         quasi_static=bool(self.max_inertial <= 1e-3),
                         servo_rms_error_pa=float(np.sqrt(np.mean(err**2))), servo_max_error_pa=float(np.abs(err).max()),
                         servo_rms_error_relative=float(np.sqrt(np.mean(err**2)) / self.config["normal_stress"]))

@@ -82,9 +82,14 @@ def test_teeth_no_tunnelling_at_reference_velocity(tmp_path, device):
                                                    record_displacement=1e-6, map_displacements="",
                                                    snapshot_every=0))
     scene = ShearScene(cfg)
-    scene.run(tmp_path / "teeth", progress=False)
+    summary = scene.run(tmp_path / "teeth", progress=False)
     deepest = -float(scene.state.min_gap.numpy()[0])
     assert deepest < 0.05 * cfg["subgrain_size"]
+    # the tip gap is narrower than the mean free thickness: its inertial number is the higher one
+    layer = scene.sample.info["layer"]
+    ratio = summary["max_inertial_number_tip_gap"] / summary["max_inertial_number"]
+    assert ratio > 1.0 and summary["tip_gap_at_shear_start_m"] < summary["shear_start_thickness_m"]
+    assert layer["tip_to_tip"] < layer["layer_thickness"]
 
 
 def hexagon(cx, cy, r, angle):
@@ -137,3 +142,5 @@ def test_servo_holds_sigma_n_on_an_elastic_packing(tmp_path, device):
     # (the rows roll and unload) since free contacts neither glue nor exceed Coulomb through their
     # dampers; 0.09 / 0.08 before, most of it the dampers' pull. Still a real shear load:
     assert summary["peak_friction"] > 0.01
+    # flat walls: the tip gap is the layer itself
+    assert summary["max_inertial_number_tip_gap"] == pytest.approx(summary["max_inertial_number"], rel=1e-12)
