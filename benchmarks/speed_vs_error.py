@@ -5,7 +5,7 @@ converged reference run (float64, small dt safety factor, slow loading).
     python benchmarks/speed_vs_error.py --scene shear --preset small --device cuda
 
 Axes: dt_safety, precision, loading rate (platen_velocity / shear_velocity), broadphase skin,
-subgrain resolution (subgrain_size). Error metrics are on what users read: Brazilian strength,
+subgrain resolution (subgrain_size), contour node spacing (Brazilian: vertices only, d/2, d/4, d/8). Error metrics are on what users read: Brazilian strength,
 Young's modulus, the stress-strain curve up to the reference's failure (relative L2), damage at
 the reference's failure strain; shear peak and steady friction and final damage.
 
@@ -46,6 +46,10 @@ def variants(scene: str) -> tuple[dict, list[tuple[str, str, dict]]]:
             ("skin x3", "skin", dict(skin_factor=3.0, dt_safety=0.25, platen_velocity=0.1)),
             ("skin x0.3", "skin", dict(skin_factor=0.3, dt_safety=0.25, platen_velocity=0.1)),
             ("d x2", "resolution", dict(subgrain_factor=2.0, dt_safety=0.25, platen_velocity=0.1)),
+            # contour nodes along the edges (default: vertices only), at the reference's dt and rate
+            ("nodes d/2", "node_spacing", dict(node_factor=0.5, dt_safety=0.25, platen_velocity=0.1)),
+            ("nodes d/4", "node_spacing", dict(node_factor=0.25, dt_safety=0.25, platen_velocity=0.1)),
+            ("nodes d/8", "node_spacing", dict(node_factor=0.125, dt_safety=0.25, platen_velocity=0.1)),
         ]
         return ref, fast
     if scene == "shear":
@@ -75,6 +79,8 @@ def resolve_overrides(cls, preset: str, device: str, over: dict) -> dict:
     if "skin_factor" in over:
         # the default skin is 0.1 x the median segment, about 0.1 x half a subgrain edge
         over["skin"] = 0.1 * over.pop("skin_factor") * 0.5 * base["subgrain_size"]
+    if "node_factor" in over:
+        over["node_spacing"] = base["subgrain_size"] * over.pop("node_factor")
     if "subgrain_factor" in over:
         over["subgrain_size"] = base["subgrain_size"] * over.pop("subgrain_factor")
     return over | {"device": device, "snapshot_every": 0}
