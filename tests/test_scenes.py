@@ -191,3 +191,18 @@ def test_a_failed_sweep_case_is_recorded_and_the_others_run(tmp_path, monkeypatc
     rows = list(csv.DictReader(open(out / "summary.csv")))
     assert [r["status"] for r in rows] == ["ok", "ok"]
     assert ok_summary.stat().st_mtime_ns == before
+
+
+def test_stiff_oedometer_case_runs_past_the_strain_where_it_tripped_the_overlap_guard(tmp_path):
+    """Regression (conservative-law issue): the small oedometer at k_n = k_t = k_bond = 8e15 Pa/m
+    stopped on the overlap guard at 1.2 % strain, at the same simulated time whatever dt, with
+    the law of 3d20b56 (0.88 um overlap of subgrain 96). With the conservative law it loads past
+    that strain without a guard trip."""
+    from gouge_warp.scenarios.oedometer import OedometerScene
+
+    cfg = OedometerScene.configure("small", None, dict(device="cpu", k_n=8e15, k_t=8e15, k_bond=8e15,
+                                                       max_strain=0.015, map_strains="", snapshot_every=0,
+                                                       vtk=False))
+    summary = OedometerScene(cfg).run(tmp_path / "stiff", progress=False)
+    assert summary["zero_load_confirmed"] and summary["final_strain"] >= 0.015
+    assert summary["final_stress_pa"] > 0
