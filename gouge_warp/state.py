@@ -12,7 +12,7 @@ Every thread owns its own element (a body, a node's slots), so the step updates 
 
 Control holds per-body wall drives: imposed velocity (vx, vy, omega), which translational
 degrees of freedom are force-driven, the target force on them (N/m), the servo mass (kg/m) and
-viscous damping (N s/m per m). Setters copy to the device; a captured CUDA graph sees new values.
+viscous damping (N s/m per m) and force-rate damping (s). Setters copy to the device; a captured CUDA graph sees new values.
 """
 
 from __future__ import annotations
@@ -157,11 +157,13 @@ class Control:
         self.wall_force_np = np.zeros((n, 2))
         self.wall_mass_np = np.ones(n)
         self.wall_damping_np = np.zeros(n)
+        self.wall_rate_damping_np = np.zeros(n)
         self.wall_velocity = wp.array(self.wall_velocity_np, dtype=T.vec3, device=d)
         self.wall_mode = wp.array(self.wall_mode_np, dtype=wp.int32, device=d)
         self.wall_force = wp.array(self.wall_force_np, dtype=T.vec2, device=d)
         self.wall_mass = wp.array(self.wall_mass_np, dtype=T.scalar, device=d)
         self.wall_damping = wp.array(self.wall_damping_np, dtype=T.scalar, device=d)
+        self.wall_rate_damping = wp.array(self.wall_rate_damping_np, dtype=T.scalar, device=d)
 
     def _wall(self, body: int) -> None:
         if not (0 <= body < self.model.n_bodies) or self.model.body_kinematic_np[body] == 0:
@@ -169,7 +171,7 @@ class Control:
 
     def push(self) -> None:
         """Copy the host arrays (*_np) to the device: call after editing them directly."""
-        for name in ("wall_velocity", "wall_mode", "wall_force", "wall_mass", "wall_damping"):
+        for name in ("wall_velocity", "wall_mode", "wall_force", "wall_mass", "wall_damping", "wall_rate_damping"):
             arr = getattr(self, name)
             arr.assign(wp.array(getattr(self, name + "_np"), dtype=arr.dtype, device=arr.device))
 
@@ -180,11 +182,13 @@ class Control:
         self.push()
 
     def set_servo(self, body: int, force_x: float | None = None, force_y: float | None = None,
-                  mass: float | None = None, damping: float = 0.0) -> None:
+                  mass: float | None = None, damping: float = 0.0, rate_damping: float = 0.0) -> None:
         """Make a wall's x and/or y translation force-driven with target force (N/m).
 
         A None force leaves that degree of freedom velocity-driven. mass (kg/m) is the servo
-        inertia and damping (N s/m per m) an optional viscous term; both are scene choices.
+        inertia, damping (N s/m per m) an optional viscous term on the wall's velocity and
+        rate_damping (s) one on the rate of the contact force: M dv/dt = F + F_target - damping v
+        + rate_damping dF/dt. All are scene choices.
         """
         self._wall(body)
         mode = 0
@@ -200,4 +204,5 @@ class Control:
         if mass is not None:
             self.wall_mass_np[body] = mass
         self.wall_damping_np[body] = damping
+        self.wall_rate_damping_np[body] = rate_damping
         self.push()

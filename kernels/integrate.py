@@ -3,7 +3,8 @@
 Dynamic bodies: v += (F/m + g) dt, omega += tau/I dt, then x += v dt, theta += omega dt.
 Walls (kinematic bodies) follow their control: each translational degree of freedom is either
 velocity-driven (the imposed velocity) or force-driven (a stress servo: the wall has a mass M
-and obeys M dv/dt = F_contact + F_target - c v). Rotation of walls is always imposed.
+and obeys M dv/dt = F_contact + F_target - c v + tau dF_contact/dt). Rotation of walls is always
+imposed.
 
 The kernel also: keeps the last step's resultant force per body (the wall reactions that scenes
 record) and its running sum (for means over a record), zeroes the accumulator for the next step, wraps positions across a periodic seam, flags
@@ -43,6 +44,7 @@ def build(precision: str, periodic: bool):
         wall_force: wp.array(dtype=vec2),
         wall_mass: wp.array(dtype=scalar),
         wall_damping: wp.array(dtype=scalar),
+        wall_rate_damping: wp.array(dtype=scalar),
         # State in/out (each thread owns its body):
         body_q: wp.array(dtype=vec3),
         body_qd: wp.array(dtype=vec3),
@@ -55,6 +57,7 @@ def build(precision: str, periodic: bool):
     ):
         b = wp.tid()
         f = body_f[b]
+        f_prev = body_f_last[b]
         body_f_last[b] = f
         body_f_sum[b] = body_f_sum[b] + f  # a record's mean force (State.mean_force)
         body_f[b] = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
@@ -66,10 +69,14 @@ def build(precision: str, periodic: bool):
             vx = imposed[0]
             vy = imposed[1]
             target = wall_force[b]
+            # a damper on the wall's velocity (biases the force by c v while the wall must move,
+            # e.g. on a dilating gouge) and one on the rate of the contact force, i.e. of the
+            # force error at a constant target (none in steady motion)
+            rate = wall_rate_damping[b] / dt
             if (mode & MODE_FORCE_X) != 0:
-                vx = v[0] + (f[0] + target[0] - wall_damping[b] * v[0]) / wall_mass[b] * dt
+                vx = v[0] + (f[0] + target[0] - wall_damping[b] * v[0] + rate * (f[0] - f_prev[0])) / wall_mass[b] * dt
             if (mode & MODE_FORCE_Y) != 0:
-                vy = v[1] + (f[1] + target[1] - wall_damping[b] * v[1]) / wall_mass[b] * dt
+                vy = v[1] + (f[1] + target[1] - wall_damping[b] * v[1] + rate * (f[1] - f_prev[1])) / wall_mass[b] * dt
             v = vec3(vx, vy, imposed[2])
         else:
             im = body_inv_mass[b]
