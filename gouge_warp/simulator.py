@@ -165,8 +165,9 @@ class Simulator:
             m.body_inv_mass, m.body_inv_inertia, m.body_kinematic, T.vec2(*m.gravity), s(m.period_x0), s(m.period),
             s(m.runaway_step), s(dt),
             control.wall_velocity, control.wall_mode, control.wall_force, control.wall_mass, control.wall_damping,
-            control.wall_rate_damping,
-            state.body_q, state.body_qd, state.body_f, state.body_f_last, state.body_f_sum, state.step_index,
+            control.wall_follow_time,
+            state.body_q, state.body_qd, state.body_f, state.body_f_last, state.body_f_sum, state.wall_v_ref,
+            state.step_index,
             state.sim_time,
             state.status,
         ]))

@@ -12,7 +12,7 @@ Every thread owns its own element (a body, a node's slots), so the step updates 
 
 Control holds per-body wall drives: imposed velocity (vx, vy, omega), which translational
 degrees of freedom are force-driven, the target force on them (N/m), the servo mass (kg/m) and
-viscous damping (N s/m per m) and force-rate damping (s). Setters copy to the device; a captured CUDA graph sees new values.
+viscous damping (N s/m per m) and the damper's follow time (s). Setters copy to the device; a captured CUDA graph sees new values.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from .kernels.types import STATUS_SIZE
 
 # State arrays a checkpoint must hold to continue a run identically (everything a step reads).
 HISTORY_FIELDS = (
-    "body_q", "body_qd", "body_f", "body_f_last", "body_f_sum", "f_sum_start", "build_q", "cell_count", "cell_items", "rebuild_flag",
+    "body_q", "body_qd", "body_f", "body_f_last", "body_f_sum", "f_sum_start", "wall_v_ref", "build_q", "cell_count", "cell_items", "rebuild_flag",
     "slot_partner", "slot_tangential", "slot_bond", "slot_fn", "slot_ft", "slot_lc", "slot_gap",
     "bond_intact", "event_count", "event_bond", "event_step", "event_mode",
     "step_index", "sim_time", "status", "min_gap", "node_offset", "node_normal",
@@ -46,6 +46,8 @@ class State:
         # sum of the resultants since the last reset_mean_force, and the step of that reset
         self.body_f_sum = wp.zeros(n, dtype=v3, device=d)
         self.f_sum_start = wp.zeros(1, dtype=wp.int32, device=d)
+        # a servo wall's slowly averaged velocity (m/s), the reference of its damper
+        self.wall_v_ref = wp.zeros(n, dtype=v3, device=d)
         self.node_offset = wp.zeros(nn, dtype=v2, device=d)
         self.node_normal = wp.zeros(nn, dtype=v2, device=d)
         # committed contact history
@@ -157,13 +159,13 @@ class Control:
         self.wall_force_np = np.zeros((n, 2))
         self.wall_mass_np = np.ones(n)
         self.wall_damping_np = np.zeros(n)
-        self.wall_rate_damping_np = np.zeros(n)
+        self.wall_follow_time_np = np.zeros(n)
         self.wall_velocity = wp.array(self.wall_velocity_np, dtype=T.vec3, device=d)
         self.wall_mode = wp.array(self.wall_mode_np, dtype=wp.int32, device=d)
         self.wall_force = wp.array(self.wall_force_np, dtype=T.vec2, device=d)
         self.wall_mass = wp.array(self.wall_mass_np, dtype=T.scalar, device=d)
         self.wall_damping = wp.array(self.wall_damping_np, dtype=T.scalar, device=d)
-        self.wall_rate_damping = wp.array(self.wall_rate_damping_np, dtype=T.scalar, device=d)
+        self.wall_follow_time = wp.array(self.wall_follow_time_np, dtype=T.scalar, device=d)
 
     def _wall(self, body: int) -> None:
         if not (0 <= body < self.model.n_bodies) or self.model.body_kinematic_np[body] == 0:
@@ -171,7 +173,7 @@ class Control:
 
     def push(self) -> None:
         """Copy the host arrays (*_np) to the device: call after editing them directly."""
-        for name in ("wall_velocity", "wall_mode", "wall_force", "wall_mass", "wall_damping", "wall_rate_damping"):
+        for name in ("wall_velocity", "wall_mode", "wall_force", "wall_mass", "wall_damping", "wall_follow_time"):
             arr = getattr(self, name)
             arr.assign(wp.array(getattr(self, name + "_np"), dtype=arr.dtype, device=arr.device))
 
@@ -182,13 +184,13 @@ class Control:
         self.push()
 
     def set_servo(self, body: int, force_x: float | None = None, force_y: float | None = None,
-                  mass: float | None = None, damping: float = 0.0, rate_damping: float = 0.0) -> None:
+                  mass: float | None = None, damping: float = 0.0, follow_time: float = 0.0) -> None:
         """Make a wall's x and/or y translation force-driven with target force (N/m).
 
         A None force leaves that degree of freedom velocity-driven. mass (kg/m) is the servo
-        inertia, damping (N s/m per m) an optional viscous term on the wall's velocity and
-        rate_damping (s) one on the rate of the contact force: M dv/dt = F + F_target - damping v
-        + rate_damping dF/dt. All are scene choices.
+        inertia and damping (N s/m per m) an optional viscous term on the wall's velocity
+        relative to its own velocity averaged over follow_time (s; 0: relative to rest):
+        M dv/dt = F + F_target - damping (v - v_ref). All are scene choices.
         """
         self._wall(body)
         mode = 0
@@ -204,5 +206,5 @@ class Control:
         if mass is not None:
             self.wall_mass_np[body] = mass
         self.wall_damping_np[body] = damping
-        self.wall_rate_damping_np[body] = rate_damping
+        self.wall_follow_time_np[body] = follow_time
         self.push()

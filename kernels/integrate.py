@@ -3,8 +3,8 @@
 Dynamic bodies: v += (F/m + g) dt, omega += tau/I dt, then x += v dt, theta += omega dt.
 Walls (kinematic bodies) follow their control: each translational degree of freedom is either
 velocity-driven (the imposed velocity) or force-driven (a stress servo: the wall has a mass M
-and obeys M dv/dt = F_contact + F_target - c v + tau dF_contact/dt). Rotation of walls is always
-imposed.
+and obeys M dv/dt = F_contact + F_target - c (v - v_ref), v_ref the wall's velocity averaged over
+a follow time, or 0). Rotation of walls is always imposed.
 
 The kernel also: keeps the last step's resultant force per body (the wall reactions that scenes
 record) and its running sum (for means over a record), zeroes the accumulator for the next step, wraps positions across a periodic seam, flags
@@ -44,20 +44,20 @@ def build(precision: str, periodic: bool):
         wall_force: wp.array(dtype=vec2),
         wall_mass: wp.array(dtype=scalar),
         wall_damping: wp.array(dtype=scalar),
-        wall_rate_damping: wp.array(dtype=scalar),
+        wall_follow_time: wp.array(dtype=scalar),
         # State in/out (each thread owns its body):
         body_q: wp.array(dtype=vec3),
         body_qd: wp.array(dtype=vec3),
         body_f: wp.array(dtype=vec3),
         body_f_last: wp.array(dtype=vec3),
         body_f_sum: wp.array(dtype=vec3),
+        wall_v_ref: wp.array(dtype=vec3),
         step_index: wp.array(dtype=wp.int32),
         sim_time: wp.array(dtype=scalar),
         status: wp.array(dtype=wp.int32),
     ):
         b = wp.tid()
         f = body_f[b]
-        f_prev = body_f_last[b]
         body_f_last[b] = f
         body_f_sum[b] = body_f_sum[b] + f  # a record's mean force (State.mean_force)
         body_f[b] = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
@@ -69,15 +69,20 @@ def build(precision: str, periodic: bool):
             vx = imposed[0]
             vy = imposed[1]
             target = wall_force[b]
-            # a damper on the wall's velocity (biases the force by c v while the wall must move,
-            # e.g. on a dilating gouge) and one on the rate of the contact force, i.e. of the
-            # force error at a constant target (none in steady motion)
-            rate = wall_rate_damping[b] / dt
+            # The damper acts on the wall's velocity relative to its own slow mean velocity
+            # (an exponential average over wall_follow_time): it damps ringing, but a wall that
+            # must keep moving (riding a dilating gouge) is not resisted, so it does not bias the
+            # force by c v. wall_follow_time = 0 keeps the reference at rest (plain damper).
+            ref = wall_v_ref[b]
             if (mode & MODE_FORCE_X) != 0:
-                vx = v[0] + (f[0] + target[0] - wall_damping[b] * v[0] + rate * (f[0] - f_prev[0])) / wall_mass[b] * dt
+                vx = v[0] + (f[0] + target[0] - wall_damping[b] * (v[0] - ref[0])) / wall_mass[b] * dt
             if (mode & MODE_FORCE_Y) != 0:
-                vy = v[1] + (f[1] + target[1] - wall_damping[b] * v[1] + rate * (f[1] - f_prev[1])) / wall_mass[b] * dt
+                vy = v[1] + (f[1] + target[1] - wall_damping[b] * (v[1] - ref[1])) / wall_mass[b] * dt
             v = vec3(vx, vy, imposed[2])
+            tf = wall_follow_time[b]
+            if tf > scalar(0.0):
+                w = wp.min(dt / tf, scalar(1.0))
+                wall_v_ref[b] = ref + (v - ref) * w
         else:
             im = body_inv_mass[b]
             v = vec3(

@@ -60,11 +60,11 @@ class ShearScene(Scene):
         Param("max_hold_time", 2e-4, "s", 0, None, "longest hold"),
         Param("servo_period", 100.0, "dt_crit", 10, None, "servo block period against its face stiffness, in "
               "critical time steps (not in steps: the servo must not change with dt_safety)"),
-        Param("servo_damping", 0.2, "-", 0, 10, "servo damper on the block's velocity, fraction of critical "
-              "against the face stiffness (it biases sigma_N by c v / L while the gouge dilates)", low_open=False),
-        Param("servo_rate_damping", 0.0, "-", 0, 20, "servo damper on the rate of the gouge's force (the stress "
-              "error's rate at a constant target), fraction of critical against the face stiffness",
+        Param("servo_damping", 0.2, "-", 0, 10, "servo damping, fraction of critical against the face stiffness",
               low_open=False),
+        Param("servo_follow", 20.0, "servo periods", 0, None, "the damper acts on the block's velocity relative "
+              "to its mean over this many servo periods, so a block riding a dilating gouge is not resisted "
+              "(0: relative to rest, which biases sigma_N by c v / L)", low_open=False),
         Param("servo_tolerance", 0.05, "-", 0, 1, "hold ends only with the stress within this fraction of the target"),
         Param("record_displacement", 2.5e-6, "m", 0, None, "shear displacement between records"),
         Param("map_displacements", "0,0.5e-3,1.5e-3,2.5e-3", kind=str, doc="displacements of the maps (m)"),
@@ -132,10 +132,7 @@ class ShearScene(Scene):
         tau = c["servo_period"] * self.model.dt_critical / (2 * math.pi)
         self.servo_mass = k_face * tau * tau
         self.servo_c = c["servo_damping"] * 2.0 * math.sqrt(self.servo_mass * k_face)
-        # tau K_face = the critical damping fraction times 2 sqrt(M K_face): against the face's
-        # stiffness the two dampers are alike; against a gouge of stiffness K the rate damper's
-        # ratio scales as sqrt(K / K_face) (lower) and the velocity damper's as its inverse
-        self.servo_tau = c["servo_rate_damping"] * 2.0 * math.sqrt(self.servo_mass / k_face)
+        self.servo_follow_s = c["servo_follow"] * 2 * math.pi * tau
         self.control.set_wall_velocity(self.top, 0.0, -c["approach_velocity"], 0.0)
         self.base_gap = float(self.model.q0_np[self.top, 1] - self.model.q0_np[self.bottom, 1])
         self.h_initial = s.info.get("layer", {}).get("layer_thickness", c["layer_thickness"])
@@ -229,7 +226,7 @@ class ShearScene(Scene):
             self.control.set_wall_velocity(self.top, 0.0, 0.0, 0.0)
             self.state_qd_zero_top()
             self.control.set_servo(self.top, force_y=-self.sigma * self.L, mass=self.servo_mass, damping=self.servo_c,
-                                   rate_damping=self.servo_tau)
+                                   follow_time=self.servo_follow_s)
             self.target = self.sigma
             self.log.info("top block touched the gouge at t = %.3g s; servo on", self.t)
         elif self.phase == "ramp" and self.t_phase >= c["ramp_time"]:
@@ -299,7 +296,7 @@ class ShearScene(Scene):
         err = np.array(self.errors)
         out = dict(n_grains=self.sample.n_grains, n_subgrains=self.model.n_dynamic, n_bonds=self.model.n_bonds,
                    dt_s=self.sim.dt, servo_mass_kg_per_m=self.servo_mass, servo_damping_ns_per_m2=self.servo_c,
-                   servo_rate_damping_s=self.servo_tau,
+                   servo_follow_time_s=self.servo_follow_s,
                    initial_layer_thickness_m=self.h_initial, shear_start_thickness_m=self.h_shear,
                    solid_fraction=self.sample.solid_fraction)
         if len(mu):

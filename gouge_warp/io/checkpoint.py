@@ -39,7 +39,7 @@ from .atomic import atomic_path
 FORMAT = "gouge-warp-checkpoint"
 FORMAT_VERSION = 1
 CHECKPOINT_DIR = "checkpoints"
-CONTROL_FIELDS = ("wall_velocity", "wall_mode", "wall_force", "wall_mass", "wall_damping", "wall_rate_damping")
+CONTROL_FIELDS = ("wall_velocity", "wall_mode", "wall_force", "wall_mass", "wall_damping", "wall_follow_time")
 _NAME = re.compile(r"^ckpt_(\d+)\.h5$")
 _BIT_GENERATORS = ("PCG64", "PCG64DXSM", "Philox", "SFC64", "MT19937")
 _log = logging.getLogger("gouge_warp.io.checkpoint")
