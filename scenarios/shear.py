@@ -10,13 +10,16 @@ resists with 1 % of the target stress: a loose packing is not left to fall under
 ``shear_displacement`` while the servo keeps the normal stress). The hold also requires the
 measured normal stress to be within ``servo_tolerance`` of the target at the end of the window.
 
-Servo: the top block's vertical motion is force-driven, M dv/dt = F_gouge - sigma_N L - c v.
+Servo: the top block's vertical motion is force-driven, M dv/dt = F_gouge - sigma_N L - c (v - v_ref),
+v_ref the block's own velocity averaged (exponentially) over ``servo_follow`` servo periods.
 Its mass and damping come from the stiffness of its face, K = 2 k_n L (both passes over the
 whole face, the stiffest the gouge can be): the block's period against K is ``servo_period``
 critical time steps (the model's dt_crit, whatever dt_safety is), and c is ``servo_damping``
 times the critical damping against K. Against the softer real gouge the block is then
-over-damped: it tracks without ringing. The tracking error is
-recorded and summarised (RMS and max over the shear phase).
+over-damped: it tracks without ringing. The damper acts on the departure from the slow mean
+velocity, not on the velocity itself: a plain damper resists a block that must keep rising on a
+dilating gouge and biases sigma_N by c v / L (small preset: RMS error 8.2 % with it, 4.8 % now).
+The tracking error is recorded and summarised (RMS and max over the shear phase).
 
 Friction mu = tau / sigma_N with tau the shear reaction on the top block over L and sigma_N the
 measured normal stress; compaction is the loss of layer thickness since the start of shear over
