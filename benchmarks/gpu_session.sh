@@ -5,7 +5,11 @@
 #   call 2 (carry .gpu/b):  GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh main
 #   call 3..:               GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh poll 560
 # or, for the reference runs alone: REFS="shear oedometer" REF_WALL=540 ... gpu_session.sh refs,
-# then ... gpu_session.sh resume (same warm machine) to continue them.
+# then ... gpu_session.sh resume (same warm machine) to continue them. Costs measured on an H100
+# (old law, RESULTS.md): shear reference ~15 min, oedometer ~4 min, Brazilian at 1 mm/s ~14 min,
+# each alone; with 30 device minutes a lease holds the shear and the oedometer (refs, then one
+# resume), the Brazilian in the next. A later session resumes a run from its packed folder and
+# checkpoint: untar both into runs/ and `gouge-warp resume runs/NAME --set max_wall_time_s=...`.
 # `main` installs Warp and this tree, checks the CUDA path on a quick Brazilian run (and stops
 # there if it fails), measures throughput on an otherwise idle GPU, starts the reference runs
 # in the background (setsid: they outlive the call, not the machine), then runs the CUDA tests
