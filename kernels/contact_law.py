@@ -6,7 +6,9 @@ One thread per node walks its contact slots (one per partner body) and:
   contact the halves that face the partner, decided only while the contact carries no force
   and kept while it is loaded. Neither switches under load, so the elastic forces derive from a
   potential;
-- integrates the incremental tangential gap from the relative velocity at the contact;
+- takes the tangential gap: for a free contact incremental (the relative velocity at the
+  contact times dt, summed), for an intact bond total (the projection's travel along its own
+  segment since the bond was made);
 - evaluates the law (stresses in Pa, compression positive) and the viscous damping; a free
   contact's total normal force is never tensile and its total tangential force stays within
   mu times it;

@@ -7,8 +7,9 @@ and obeys M dv/dt = F_contact + F_target - c (v - v_ref), v_ref the wall's veloc
 a follow time, or 0). Rotation of walls is always imposed.
 
 The kernel also: keeps the last step's resultant force per body (the wall reactions that scenes
-record) and its running sum (for means over a record), zeroes the accumulator for the next step, wraps positions across a periodic seam, flags
-non-finite or runaway bodies, and advances the device-side step counter and clock.
+record) and its running sum (for means over a record), zeroes the accumulator for the next
+step, wraps positions across a periodic seam, flags non-finite or runaway bodies, and advances
+the device-side step counter and clock.
 """
 
 
