@@ -397,7 +397,9 @@ class Scene:
                     run_segments=self.segments, resume_command=f"gouge-warp resume {out}")
 
 
-RESUME_OVERRIDES = ("max_wall_time_s", "checkpoint_every_s")  # run control only: the physics is the saved one
+# run control only: the physics is the saved one. The device may change (a run started on a CPU
+# core goes on on a GPU, or back): it moves the result only by the order of the atomics.
+RESUME_OVERRIDES = ("max_wall_time_s", "checkpoint_every_s", "device")
 
 
 def resume_run(run_dir: Path, progress: bool | None = None, overrides: dict | None = None) -> int:

@@ -99,6 +99,13 @@ def test_bad_input_resume_refuses_physics_overrides(tmp_path):
         resume_run(cut, progress=False, overrides={"k_n": 1e15})
 
 
+def test_resume_may_move_the_run_to_another_device(tmp_path, device):
+    cut = tmp_path / "cut"
+    micro(max_wall_time_s=1e-6, device="cpu").run(cut, progress=False)
+    assert resume_run(cut, progress=False, overrides={"device": device, "max_wall_time_s": None}) == 0
+    assert json.loads((cut / "summary.json").read_text())["device"].startswith(device.split(":")[0])
+
+
 def test_vtk_off_writes_hdf5_snapshots_only(tmp_path):
     import h5py
 
