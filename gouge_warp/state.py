@@ -12,7 +12,8 @@ Every thread owns its own element (a body, a node's slots), so the step updates 
 
 Control holds per-body wall drives: imposed velocity (vx, vy, omega), which translational
 degrees of freedom are force-driven, the target force on them (N/m), the servo mass (kg/m) and
-viscous damping (N s/m per m) and the damper's follow time (s). Setters copy to the device; a captured CUDA graph sees new values.
+viscous damping (N s/m per m) and the damper's follow time (s). Setters copy to the device; a
+captured CUDA graph sees new values.
 """
 
 from __future__ import annotations
@@ -25,7 +26,8 @@ from .kernels.types import STATUS_SIZE
 
 # State arrays a checkpoint must hold to continue a run identically (everything a step reads).
 HISTORY_FIELDS = (
-    "body_q", "body_qd", "body_f", "body_f_last", "body_f_sum", "f_sum_start", "wall_v_ref", "build_q", "cell_count", "cell_items", "rebuild_flag",
+    "body_q", "body_qd", "body_f", "body_f_last", "body_f_sum", "f_sum_start", "wall_v_ref", "build_q",
+    "cell_count", "cell_items", "rebuild_flag",
     "slot_partner", "slot_tangential", "slot_bond", "slot_fn", "slot_ft", "slot_lc", "slot_gap",
     "bond_intact", "event_count", "event_bond", "event_step", "event_mode",
     "step_index", "sim_time", "status", "min_gap", "node_offset", "node_normal",

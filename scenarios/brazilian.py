@@ -49,10 +49,11 @@ class BrazilianScene(Scene):
         "tiny": dict(disc_diameter=100e-6, subgrain_size=10e-6),
     }
     default_preset = "quick"
-    persist = ("gap0", "pole_top", "pole_bottom", "diameter0", "peak", "peak_strain", "first_break_strain", "failed", "failure_record", "widths", "strain",
-               "sigma", "snap_before")
+    persist = ("gap0", "pole_top", "pole_bottom", "diameter0", "peak", "peak_strain", "first_break_strain", "failed",
+               "failure_record", "widths", "strain", "sigma", "snap_before")
     series_columns = {
-        "time": "s", "axial_strain": "-", "diameter_strain": "-", "sigma_eq": "Pa", "force_top": "N/m", "force_bottom": "N/m",
+        "time": "s", "axial_strain": "-", "diameter_strain": "-", "sigma_eq": "Pa", "force_top": "N/m",
+        "force_bottom": "N/m",
         "damage": "-", "broken_bonds": "-", "lateral_stress": "Pa", "kinetic_energy": "J/m",
     }
 

@@ -205,7 +205,7 @@ class ShearScene(Scene):
         if self.phase == "shear":
             self.errors.append(err)
             if self.sigma > 0:
-                inertial = (c["shear_velocity"] / h) * c["d50"] * math.sqrt(c["density"] / self.sigma)
+                inertial = self._inertial_number(h)
                 row["inertial_number"] = inertial
                 if inertial > 1e-3 and self.max_inertial <= 1e-3:
                     self.log.warning("inertial number %.2e exceeds 1e-3 at %.3g m of shear: not quasi-static",
@@ -213,13 +213,18 @@ class ShearScene(Scene):
                 self.max_inertial = max(self.max_inertial, inertial)
                 h_tip = h - self.tip_gap_offset
                 if h_tip > 0:
-                    inertial_tip = (c["shear_velocity"] / h_tip) * c["d50"] * math.sqrt(c["density"] / self.sigma)
+                    inertial_tip = self._inertial_number(h_tip)
                     row["inertial_number_tip_gap"] = inertial_tip
                     self.max_inertial_tip = max(self.max_inertial_tip, inertial_tip)
             while self.map_disps and self.disp >= self.map_disps[0] - 1e-12:
                 self._maps(self.map_disps.pop(0))
         self._advance_phase(h)
         return row
+
+    def _inertial_number(self, thickness: float) -> float:
+        """I = (V3 / thickness) d50 sqrt(rho / sigma_N) at the measured normal stress."""
+        c = self.config
+        return (c["shear_velocity"] / thickness) * c["d50"] * math.sqrt(c["density"] / self.sigma)
 
     def _advance_phase(self, h: float) -> None:
         c = self.config
