@@ -149,16 +149,16 @@ case "${1:-main}" in
   resume)
     # NEW="brazilian": also start these reference runs afresh, beside the resumed ones
     cd /tmp/tree 2>/dev/null; env_on
-    for r in ${NEW:-}; do
-      p=""; [ "$r" = brazilian ] && p="--preset reference"
-      setsid nohup bash -c "python3 -m gouge_warp run $r $p --device $DEV --set vtk=false --set checkpoint_every_s=60 \
-        --set max_wall_time_s=$REF_WALL --out $RUNS/$r-reference --quiet > $RUNS/$r.out 2>&1" < /dev/null > /dev/null 2>&1 &
-    done
     for r in "$RUNS"/*-reference; do
       [ -d "$r/checkpoints" ] || continue
       [ -f "$r/summary.json" ] && continue
       setsid nohup bash -c "python3 -m gouge_warp resume $r --set max_wall_time_s=$REF_WALL --quiet \
         >> $r.out 2>&1" < /dev/null > /dev/null 2>&1 &
+    done
+    for r in ${NEW:-}; do
+      p=""; [ "$r" = brazilian ] && p="--preset reference"
+      setsid nohup bash -c "python3 -m gouge_warp run $r $p --device $DEV --set vtk=false --set checkpoint_every_s=60 \
+        --set max_wall_time_s=$REF_WALL --out $RUNS/$r-reference --quiet > $RUNS/$r.out 2>&1" < /dev/null > /dev/null 2>&1 &
     done
     sleep 2; wait_until "${MAIN_END:-560}"
     progress; pack; pack_checkpoints ;;
