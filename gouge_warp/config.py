@@ -118,6 +118,9 @@ def common_params() -> list[Param]:
               "where it is installed); HDF5 snapshots are written either way"),
         Param("max_wall_time_s", None, "s", 0, None, "stop cleanly after this wall time, with a checkpoint that "
               "`gouge-warp resume` continues (None: no limit)", nullable=True),
+        Param("max_steps", None, "steps", 0, None, "stop cleanly, as max_wall_time_s does, at the first record "
+              "after this many steps (None: no limit); a trial run of a fixed, reproducible length",
+              kind=int, nullable=True),
     ]
 
 

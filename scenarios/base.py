@@ -324,6 +324,7 @@ class Scene:
         first = self.steps == 0
         every = int(self.config["snapshot_every"])
         limit = self.config["max_wall_time_s"]
+        max_steps = self.config.get("max_steps")
         try:
             from gouge_warp.io.progress import Progress
 
@@ -346,7 +347,10 @@ class Scene:
                     self._checkpoint()
                 if limit is not None and time.perf_counter() - self._t_start >= limit and not self.done():
                     bar.close()
-                    return self._stop(out, limit)
+                    return self._stop(out, f"the wall-time limit (max_wall_time_s = {limit:g} s)")
+                if max_steps is not None and self.steps >= max_steps and not self.done():
+                    bar.close()
+                    return self._stop(out, f"the step limit (max_steps = {max_steps})")
                 fraction = self.progress_fraction()
                 if fraction > 0:  # the ETA comes from the scene's own measure of progress
                     bar.set_total(int(self.steps / fraction))
@@ -382,8 +386,8 @@ class Scene:
             root.removeHandler(self._handler)
             self._handler.close()
 
-    def _stop(self, out: Path, limit: float) -> dict:
-        """End this invocation at the wall-time limit: checkpoint, flush, plot what there is."""
+    def _stop(self, out: Path, why: str) -> dict:
+        """End this invocation at a wall-time or step limit: checkpoint, flush, plot what there is."""
         self._checkpoint()
         self.run_file.close()
         self.series.close()
@@ -391,15 +395,15 @@ class Scene:
             self.plots(out, self.series)
         except Exception as exc:  # noqa: BLE001 - a plot must not lose the checkpoint just written
             self.log.warning("plots of the partial run failed: %s", exc)
-        self.log.info("stopped at the wall-time limit (max_wall_time_s = %g s) at step %d, t = %.6g s; "
-                      "continue with: gouge-warp resume %s", limit, self.state.step, self.state.time, out)
+        self.log.info("stopped at %s at step %d, t = %.6g s; "
+                      "continue with: gouge-warp resume %s", why, self.state.step, self.state.time, out)
         return dict(stopped=True, steps=self.steps, time=self.state.time, wall_time_s=self._wall_time(),
                     run_segments=self.segments, resume_command=f"gouge-warp resume {out}")
 
 
 # run control only: the physics is the saved one. The device may change (a run started on a CPU
 # core goes on on a GPU, or back): it moves the result only by the order of the atomics.
-RESUME_OVERRIDES = ("max_wall_time_s", "checkpoint_every_s", "device")
+RESUME_OVERRIDES = ("max_wall_time_s", "max_steps", "checkpoint_every_s", "device")
 
 
 def resume_run(run_dir: Path, progress: bool | None = None, overrides: dict | None = None) -> int:
