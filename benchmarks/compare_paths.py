@@ -36,11 +36,15 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# (case name, scene, preset, extra settings)
+# (case name, scene, preset, steps at --steps 3000 (scaled with it), extra settings). Faster
+# approaches and shorter servo phases so that a few seconds of CPU see every phase: the disc
+# breaks bonds; the shear goes through approach, ramp, hold and into shear (bonds break); the
+# oedometer approaches, loads and finishes at its final strain.
 CASES = (
-    ("brazilian-bonded", "brazilian", "tiny", {}),
-    ("shear-periodic-servo", "shear", "small", {}),
-    ("oedometer-small", "oedometer", "small", {}),
+    ("brazilian-bonded", "brazilian", "tiny", 6000, {}),
+    ("shear-periodic-servo", "shear", "small", 30000,
+     dict(approach_velocity=5, ramp_time=2e-6, hold_window=1e-6, max_hold_time=3e-6, shear_velocity=1)),
+    ("oedometer-small", "oedometer", "small", 25000, dict(approach_velocity=5, wall_velocity=5)),
 )
 # attributes and datasets that name the machine, the commit or the wall clock, not the physics
 VOLATILE = ("created", "code_commit", "code_version", "host", "sha256", "extra_json", "wall_time", "device")
@@ -48,7 +52,8 @@ VOLATILE = ("created", "code_commit", "code_version", "host", "sha256", "extra_j
 
 def extract(commit: str, dest: Path) -> Path:
     """The package of ``commit`` laid out as installed: gouge_warp/{kernels,scenarios} inside."""
-    dest.mkdir(parents=True, exist_ok=True)
+    shutil.rmtree(dest, ignore_errors=True)
+    dest.mkdir(parents=True)
     archive = subprocess.run(["git", "-C", str(ROOT), "archive", commit], check=True, capture_output=True).stdout
     subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)
     for sub in ("kernels", "scenarios"):
@@ -123,7 +128,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--old", required=True, help="commit of the old path")
     ap.add_argument("--new", default="worktree", help="commit of the new path, or 'worktree' (installed package)")
-    ap.add_argument("--steps", type=int, default=3000)
+    ap.add_argument("--steps", type=int, default=3000, help="scales every case's length (3000: as listed)")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--cases", nargs="*", default=[c[0] for c in CASES])
     ap.add_argument("--work", type=Path, default=None, help="keep the run folders here")
@@ -134,17 +139,18 @@ def main() -> int:
         paths[side] = None if ref == "worktree" else str(extract(ref, work / f"src-{side}"))
     report = dict(old=args.old, new=args.new, steps=args.steps, device=args.device, cases={})
     ok = True
-    for name, scene, preset, extra in CASES:
+    for name, scene, preset, steps, extra in CASES:
         if name not in args.cases:
             continue
+        steps = max(1, steps * args.steps // 3000)
         runs = {}
         for side in ("old", "new"):
             runs[side] = work / f"{name}-{side}"
             shutil.rmtree(runs[side], ignore_errors=True)
-            run_case(paths[side], scene, preset, extra, args.steps, args.device, runs[side])
+            run_case(paths[side], scene, preset, extra, steps, args.device, runs[side])
         diffs = compare(runs["old"], runs["new"])
         ok &= not diffs
-        report["cases"][name] = dict(scene=scene, preset=preset, identical=not diffs, differences=diffs[:20],
+        report["cases"][name] = dict(scene=scene, preset=preset, steps=steps, identical=not diffs, differences=diffs[:20],
                                      checkpoint=newest_checkpoint(runs["new"]).name,
                                      state_sha256=state_fingerprint(newest_checkpoint(runs["new"])))
         print(f"{name}: {'bit-identical' if not diffs else f'{len(diffs)} differences: ' + '; '.join(diffs[:5])}",
