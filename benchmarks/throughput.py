@@ -42,7 +42,7 @@ def measure(n: int, steps: int, device: str, precision: str, periodic: bool, war
     sim.run(state, control, steps)
     wp.synchronize_device(model.device)
     wall = time.perf_counter() - t0
-    contacts = int((state.slot_lc.numpy() > 0).sum())
+    contacts = int((state.contacts.slot_lc.numpy() > 0).sum())
     return dict(n_subgrains=n, steps=steps, wall_time_s=wall, subgrain_steps_per_s=n * steps / wall,
                 precision=precision, periodic=periodic, contacts_per_body=contacts / n,
                 grid_rebuilds=sim.rebuilds(state), dt_s=sim.dt)

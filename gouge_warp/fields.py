@@ -44,16 +44,16 @@ def slot_table(model, state) -> dict[str, np.ndarray]:
     and point (the node's world position, m). ``active`` marks slots carrying force (bonds that
     are intact always count).
     """
-    partner = _host(state.slot_partner)
+    partner = _host(state.contacts.slot_partner)
     sel = np.flatnonzero(partner >= 0)
     node = sel // model.slots
-    fn = _host(state.slot_fn)[sel].astype(np.float64)
-    ft = _host(state.slot_ft)[sel].astype(np.float64)
-    n = _host(state.c_normal)[sel].astype(np.float64).reshape(-1, 2)
-    arm_b = _host(state.c_arm_b)[sel].astype(np.float64).reshape(-1, 2)
+    fn = _host(state.contacts.slot_fn)[sel].astype(np.float64)
+    ft = _host(state.contacts.slot_ft)[sel].astype(np.float64)
+    n = _host(state.contacts.candidate_normal)[sel].astype(np.float64).reshape(-1, 2)
+    arm_b = _host(state.contacts.candidate_arm_b)[sel].astype(np.float64).reshape(-1, 2)
     offset = _host(state.node_offset).astype(np.float64).reshape(-1, 2)
     q = _host(state.body_q).astype(np.float64).reshape(-1, 3)
-    bond = _host(state.slot_bond)[sel]
+    bond = _host(state.contacts.slot_bond)[sel]
     body_a = model.node_body_np[node]
     tang = np.stack([-n[:, 1], n[:, 0]], axis=1)
     force = fn[:, None] * n - ft[:, None] * tang

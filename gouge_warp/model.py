@@ -13,14 +13,22 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import numpy as np
 import warp as wp
 
+from .declared import Field
+from .detection import detect_contacts
 from .device import resolve_device
 from .errors import GeometryError
-from .kernels.types import types_for
+from .kernels.contact_law import law_struct
+from .kernels.data import fill, structs_for
+from .kernels.integrate import control_structs
+from .kernels.narrowphase import TIE_EPS, detection_struct
+from .kernels.types import STATUS_SIZE, types_for
 from .laws import ContactLaw
+from .state import Control, State  # (state.py never imports this module: no import circle)
 
 DEFAULT_DENSITY = 2700.0  # kg/m^3 (quartz)
 
@@ -253,12 +261,95 @@ class ModelBuilder:
         return Model._build(self, law, resolve_device(device), precision, options)
 
 
+@dataclass(frozen=True)
+class Table:
+    """A host table of the Model (numpy, float64 or int): ``<name>_np`` on the Model.
+
+    h5: its dataset name in run.h5 /model (None: not written there); packing: its name in a
+    checkpoint's /packing group (None: not stored); fingerprint: the model fingerprint hash it
+    enters ("geometry" or "bonds", in the order of TABLES; checkpoints store these hashes, so
+    the order must not change).
+    """
+
+    name: str
+    unit: str
+    doc: str
+    h5: str | None = None
+    packing: str | None = None
+    fingerprint: str | None = None
+
+
+TABLES = (
+    Table("node_local", "m", "contour nodes in the body frame (angle 0)", "node_local", "node_local", "geometry"),
+    Table("body_node_start", "1", "nodes of body k: [start[k], start[k+1])", "body_node_start", "body_node_start",
+          "geometry"),
+    Table("node_body", "1", "body of each node", fingerprint="geometry"),
+    Table("body_kinematic", "1", "1 for walls, 0 for free bodies", "body_kinematic", "body_kinematic", "geometry"),
+    Table("body_grain", "1", "grain of each body (-1: walls and loose bodies)", "body_grain", "body_grain",
+          "geometry"),
+    Table("q0", "m, m, rad", "initial centroid and angle", "body_position0", "q0", "geometry"),
+    Table("body_mass", "kg/m", "mass per metre of depth", "body_mass", "body_mass", "geometry"),
+    Table("body_inertia", "kg m", "polar moment of inertia per metre of depth", "body_inertia", "body_inertia",
+          "geometry"),
+    Table("qd0", "m/s, m/s, rad/s", "initial velocity", packing="qd0"),
+    Table("body_area", "m^2", "polygon area", "body_area"),
+    Table("body_radius", "m", "largest centroid-to-node distance"),
+    Table("body_perimeter", "m", "contour length"),
+    Table("node_next", "1", "next node of the same body: segment k runs from node k to node_next[k]"),
+    Table("node_prev", "1", "previous node of the same body"),
+    Table("node_normal_local", "1", "outward vertex normal in the body frame"),
+    Table("seg_active", "1", "0 for the seam edges of a periodic wall"),
+    Table("seg_length", "m", "segment length (0 where inactive)"),
+    Table("bond_node", "1", "node carrying each bond", "bond_node", "bond_node", "bonds"),
+    Table("bond_partner", "1", "partner body of each bond", packing="bond_partner", fingerprint="bonds"),
+    Table("bond_gap0", "m", "reference gap of each bond", "bond_gap0", "bond_gap0", "bonds"),
+    Table("bond_segment", "1", "partner segment (its first node) each bond was made on", "bond_segment",
+          fingerprint="bonds"),
+    Table("bond_lc", "m", "contact length of each bond, fixed when it was made", "bond_lc", fingerprint="bonds"),
+    Table("bond_xi0", "m", "initial position of each bond's projection along its segment", "bond_xi0",
+          fingerprint="bonds"),
+    Table("bond_body_a", "1", "body of the bond's node", "bond_body_a"),
+    Table("bond_body_b", "1", "partner body of the bond", "bond_body_b"),
+)
+
+# Device arrays of the Model (static during a run); the *0 arrays are the initial values a
+# State clones. Bond arrays have one row when there are no bonds (Warp needs a non-empty array).
+FIELDS = (
+    Field("body_inv_mass", "scalar", "n_bodies", "1/(kg/m)", "inverse mass, 0 for walls"),
+    Field("body_inv_inertia", "scalar", "n_bodies", "1/(kg m)", "inverse polar inertia, 0 for walls"),
+    Field("body_kinematic", "int32", "n_bodies", "1", "1 for walls"),
+    Field("body_radius", "scalar", "n_bodies", "m", "largest centroid-to-node distance"),
+    Field("node_body", "int32", "n_nodes", "1", "body of each node"),
+    Field("node_next", "int32", "n_nodes", "1", "next node (segment k runs from node k to node_next[k])"),
+    Field("node_prev", "int32", "n_nodes", "1", "previous node"),
+    Field("node_local", "vec2", "n_nodes", "m", "node position in the body frame"),
+    Field("node_normal_local", "vec2", "n_nodes", "1", "outward vertex normal in the body frame"),
+    Field("seg_active", "int32", "n_nodes", "1", "0 for the seam edges of a periodic wall"),
+    Field("seg_length", "scalar", "n_nodes", "m", "segment length (0 where inactive)"),
+    Field("bond_segment", "int32", "n_bond_rows", "1", "the partner segment each bond was made on"),
+    Field("bond_gap0", "scalar", "n_bond_rows", "m", "reference gap of each bond"),
+    Field("bond_lc", "scalar", "n_bond_rows", "m", "contact length of each bond, fixed when it was made"),
+    Field("bond_xi0", "scalar", "n_bond_rows", "m", "initial projection along the bond's segment"),
+    Field("body_q0", "vec3", "n_bodies", "m, m, rad", "initial poses"),
+    Field("body_qd0", "vec3", "n_bodies", "m/s, m/s, rad/s", "initial velocities"),
+    Field("node_offset0", "vec2", "n_nodes", "m", "initial node offsets (world axes)"),
+    Field("node_normal0", "vec2", "n_nodes", "1", "initial vertex normals (world axes)"),
+    Field("slot_partner0", "int32", "n_slots", "1", "initial slots: the intact bonds pre-filled"),
+    Field("slot_bond0", "int32", "n_slots", "1", "initial slots' bond ids"),
+    Field("bond_intact0", "int32", "n_bond_rows", "1", "initial bond flags (all intact)"),
+)
+
+
 class Model:
     """Static description of a scene on one device (see module docstring).
 
-    Host copies (numpy) of everything static are kept for output and checks; device arrays
-    have the same names without the ``_np`` suffix.
+    Made by ModelBuilder.finalize, which decides everything (grid, cell capacity, bonds, time
+    step estimate). Host tables (numpy) are declared in TABLES and kept as ``<name>_np``;
+    device arrays are declared in FIELDS. ``data`` holds the structs the kernels take.
     """
+
+    FIELDS = FIELDS
+    TABLES = TABLES
 
     @classmethod
     def _build(cls, b: ModelBuilder, law: ContactLaw, device: str, precision: str, opt: ContactOptions) -> "Model":
@@ -417,22 +508,48 @@ class Model:
 
     # -- device arrays ----------------------------------------------------------------------
     def _upload(self, T) -> None:
-        d = self.device
-        s, v2 = T.scalar, T.vec2
+        self.types = T
         inv_m = np.where(self.body_kinematic_np == 0, 1.0 / np.maximum(self.body_mass_np, 1e-300), 0.0)
         inv_i = np.where(self.body_kinematic_np == 0, 1.0 / np.maximum(self.body_inertia_np, 1e-300), 0.0)
-        self.body_inv_mass = wp.array(inv_m, dtype=s, device=d)
-        self.body_inv_inertia = wp.array(inv_i, dtype=s, device=d)
-        self.body_kinematic = wp.array(self.body_kinematic_np, dtype=wp.int32, device=d)
-        self.body_radius = wp.array(self.body_radius_np, dtype=s, device=d)
-        self.node_body = wp.array(self.node_body_np, dtype=wp.int32, device=d)
-        self.node_next = wp.array(self.node_next_np, dtype=wp.int32, device=d)
-        self.node_prev = wp.array(self.node_prev_np, dtype=wp.int32, device=d)
-        self.node_local = wp.array(self.node_local_np, dtype=v2, device=d)
-        self.node_normal_local = wp.array(self.node_normal_local_np, dtype=v2, device=d)
-        self.seg_active = wp.array(self.seg_active_np, dtype=wp.int32, device=d)
-        self.seg_length = wp.array(self.seg_length_np, dtype=s, device=d)
-        self.types = T
+        self._put("body_inv_mass", inv_m)
+        self._put("body_inv_inertia", inv_i)
+        for name in ("body_kinematic", "body_radius", "node_body", "node_next", "node_prev", "node_local",
+                     "node_normal_local", "seg_active", "seg_length"):
+            self._put(name, getattr(self, name + "_np"))
+        self._put("body_q0", self.q0_np)
+        self._put("body_qd0", self.qd0_np)
+        S = structs_for(self.precision)
+        s = T.scalar
+        c = self.law.kernel_constants()
+        self.data = SimpleNamespace(
+            contour=fill(S.Contour(), node_body=self.node_body, node_prev=self.node_prev, node_next=self.node_next,
+                         node_local=self.node_local, node_normal_local=self.node_normal_local,
+                         seg_active=self.seg_active, seg_length=self.seg_length),
+            bodies=fill(S.Bodies(), inv_mass=self.body_inv_mass, inv_inertia=self.body_inv_inertia,
+                        kinematic=self.body_kinematic, radius=self.body_radius),
+            detection=fill(detection_struct(self.precision)(), slots=self.slots, detection=s(self.detection),
+                           penetration_limit=s(self.penetration_limit), new_contact_limit=s(self.new_contact_limit),
+                           tie_eps=s(TIE_EPS), period=s(self.period)),
+            law=fill(law_struct(self.precision)(), slots=self.slots, k_n=s(c["k_n"]), k_t=s(c["k_t"]), mu=s(c["mu"]),
+                     gamma=s(c["gamma"]), k_bond=s(c["k_bond"]), t_pass=s(c["t_pass"]), c_pass=s(c["c_pass"]),
+                     overlap_limit=s(self.overlap_limit)),
+            motion=fill(control_structs(self.precision)[1](), gravity=T.vec2(*self.gravity),
+                        period_x0=s(self.period_x0), period=s(self.period), runaway_step=s(self.runaway_step)),
+        )
+        # the node frames at the initial poses, by the kernel a step uses (bit for bit the same)
+        from .kernels.integrate import build as integrate_kernels
+
+        self._put("node_offset0", np.zeros((self.n_nodes, 2)))
+        self._put("node_normal0", np.zeros((self.n_nodes, 2)))
+        frames = fill(S.NodeFrames(), offset=self.node_offset0, normal=self.node_normal0)
+        wp.launch(integrate_kernels(self.precision, self.periodic)[1], dim=self.n_nodes,
+                  inputs=[self.data.contour, self.body_q0, frames], device=self.device)
+
+    def _put(self, name: str, values) -> None:
+        """Upload host values as the declared device field ``name``."""
+        f = next(f for f in FIELDS if f.name == name)
+        dtype = wp.int32 if f.dtype == "int32" else getattr(self.types, f.dtype)
+        setattr(self, name, wp.array(values, dtype=dtype, device=self.device))
 
     def _make_bonds(self) -> None:
         """Size the grid cells and turn declared bond pairs into intact node contacts.
@@ -440,27 +557,44 @@ class Model:
         A bond is one node contact (node of A on a segment of B) between a declared pair whose
         gap at the start is within gap_ini; its reference gap is that initial gap.
         """
-        from .simulator import detect_contacts
-
         none_i, none_f = np.zeros(0, np.int32), np.zeros(0)
         self._set_bonds(none_i, none_i, none_f, none_i, none_f, none_f)
+        self._initial_slots()  # (the detection's scratch State clones them)
         self.bonds_missing = np.zeros((0, 2), dtype=np.int64)
         cand = detect_contacts(self)  # also fixes cell_capacity
         if len(self.bond_pairs_np) and not self.law.bonded:
             raise ValueError("bond pairs were declared but the contact law has no bonds (give k_bond, t_bond, c_bond)")
-        if not len(self.bond_pairs_np):
-            return
-        partner, gap = cand["partner"], cand["gap"]
-        node = np.repeat(np.arange(self.n_nodes), self.slots)
-        a = self.node_body_np[node]
-        key = np.minimum(a, partner).astype(np.int64) * self.n_bodies + np.maximum(a, partner)
-        pair_key = self.bond_pairs_np[:, 0] * self.n_bodies + self.bond_pairs_np[:, 1]
-        sel = np.flatnonzero((partner >= 0) & np.isin(key, pair_key) & (np.abs(gap) <= self.law.gap_ini))
-        bond_node, bond_partner = node[sel].astype(np.int32), partner[sel].astype(np.int32)
-        lc = self._bond_contact_lengths(bond_node, bond_partner, node, partner, gap)
-        self._set_bonds(bond_node, bond_partner, gap[sel].astype(np.float64), cand["segment"][sel].astype(np.int32), lc,
-                        cand["xi"][sel].astype(np.float64))
-        self.bonds_missing = self.bond_pairs_np[~np.isin(pair_key, np.unique(key[sel]))]
+        if len(self.bond_pairs_np):
+            partner, gap = cand["partner"], cand["gap"]
+            node = np.repeat(np.arange(self.n_nodes), self.slots)
+            a = self.node_body_np[node]
+            key = np.minimum(a, partner).astype(np.int64) * self.n_bodies + np.maximum(a, partner)
+            pair_key = self.bond_pairs_np[:, 0] * self.n_bodies + self.bond_pairs_np[:, 1]
+            sel = np.flatnonzero((partner >= 0) & np.isin(key, pair_key) & (np.abs(gap) <= self.law.gap_ini))
+            bond_node, bond_partner = node[sel].astype(np.int32), partner[sel].astype(np.int32)
+            lc = self._bond_contact_lengths(bond_node, bond_partner, node, partner, gap)
+            self._set_bonds(bond_node, bond_partner, gap[sel].astype(np.float64),
+                            cand["segment"][sel].astype(np.int32), lc, cand["xi"][sel].astype(np.float64))
+            self.bonds_missing = self.bond_pairs_np[~np.isin(pair_key, np.unique(key[sel]))]
+        self._initial_slots()
+
+    def _initial_slots(self) -> None:
+        """The initial contact slots a State clones: intact bonds pre-filled, in the order of
+        the bond table."""
+        partner = np.full(self.n_slots, -1, dtype=np.int32)
+        bond = np.full(self.n_slots, -1, dtype=np.int32)
+        if self.n_bonds:
+            k_of = np.zeros(len(self.bond_node_np), dtype=np.int64)
+            seen: dict[int, int] = {}
+            for j, node in enumerate(self.bond_node_np):
+                k_of[j] = seen.get(int(node), 0)
+                seen[int(node)] = k_of[j] + 1
+            sl = self.bond_node_np.astype(np.int64) * self.slots + k_of
+            partner[sl] = self.bond_partner_np
+            bond[sl] = np.arange(self.n_bonds, dtype=np.int32)
+        self._put("slot_partner0", partner)
+        self._put("slot_bond0", bond)
+        self._put("bond_intact0", np.ones(self.count("n_bond_rows"), dtype=np.int32) * (self.n_bonds > 0))
 
     def _bond_contact_lengths(self, bond_node, bond_partner, cand_node, cand_partner, cand_gap) -> np.ndarray:
         """Contact length L_c (m) of each bond, fixed when the bond is made.
@@ -489,16 +623,30 @@ class Model:
         self.n_bonds = len(bond_node)
         self.bond_body_a_np = self.node_body_np[bond_node]
         self.bond_body_b_np = bond_partner
-        self.bond_gap0 = wp.array(gap0 if self.n_bonds else np.zeros(1), dtype=self.types.scalar, device=self.device)
-        # the partner segment each bond was made on, and its contact length (m)
-        self.bond_segment = wp.array(segment if self.n_bonds else np.zeros(1, np.int32), dtype=wp.int32,
-                                     device=self.device)
-        self.bond_lc = wp.array(lc if self.n_bonds else np.zeros(1), dtype=self.types.scalar, device=self.device)
-        # where along that segment the node's projection was at the start (m): the bond's
-        # tangential gap is measured from there
-        self.bond_xi0 = wp.array(xi0 if self.n_bonds else np.zeros(1), dtype=self.types.scalar, device=self.device)
+        one = self.n_bonds == 0
+        self._put("bond_gap0", np.zeros(1) if one else gap0)
+        self._put("bond_segment", np.zeros(1, np.int32) if one else segment)
+        self._put("bond_lc", np.zeros(1) if one else lc)
+        self._put("bond_xi0", np.zeros(1) if one else xi0)
         self.body_initial_bonds_np = np.bincount(self.bond_body_a_np, minlength=self.n_bodies) + np.bincount(
             self.bond_body_b_np, minlength=self.n_bodies)
+
+    # -- counts the declared fields are sized by ------------------------------------------------
+    @property
+    def n_slots(self) -> int:
+        return self.n_nodes * self.slots
+
+    def count(self, length: str) -> int:
+        """The number of rows of a declared field's ``length`` (see declared.Field)."""
+        if length == "n_bond_rows":
+            return max(self.n_bonds, 1)
+        if length == "n_cell_items":
+            return self.n_cells * self.cell_capacity  # (decided by the detection at finalize)
+        return dict(n_bodies=self.n_bodies, n_nodes=self.n_nodes, n_slots=self.n_slots, n_cells=self.n_cells,
+                    status_size=STATUS_SIZE, one=1)[length]
+
+    def table(self, name: str) -> np.ndarray:
+        return getattr(self, name + "_np")
 
     # -- conveniences -----------------------------------------------------------------------
     @property
@@ -520,14 +668,11 @@ class Model:
         return out
 
     def state(self):
-        """A fresh State at the builder's initial poses and velocities."""
-        from .state import State
-
+        """A fresh State at the builder's initial poses and velocities (clones; no kernel runs)."""
         return State(self)
 
     def control(self):
-        from .state import Control
-
+        """Wall drives at the builder's imposed velocities, no servo."""
         return Control(self)
 
     def summary(self) -> dict:

@@ -9,6 +9,8 @@ State holds, on the model's device:
 - bond flags (1 intact, 0 broken) and the breakage event log (bond id, step, mode);
 - the broadphase grid, the device step counter and clock, and the status word.
 Every thread owns its own element (a body, a node's slots), so the step updates State in place.
+Every array is declared once (FIELDS, CONTROL_FIELDS, contacts.FIELDS) with its unit, length
+and whether a checkpoint holds it; allocation and checkpoints walk those tables.
 
 Control holds per-body wall drives: imposed velocity (vx, vy, omega), which translational
 degrees of freedom are force-driven, the target force on them (N/m), the servo mass (kg/m) and
@@ -21,88 +23,79 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from .kernels.integrate import MODE_FORCE_X, MODE_FORCE_Y
-from .kernels.types import STATUS_SIZE
+from .contacts import Contacts
+from .declared import Field, allocate, host_arrays, load_host_arrays
+from .kernels.data import fill, structs_for
+from .kernels.integrate import control_structs
+from .kernels.types import WallMode
 
-# State arrays a checkpoint must hold to continue a run identically (everything a step reads).
-HISTORY_FIELDS = (
-    "body_q", "body_qd", "body_f", "body_f_last", "body_f_sum", "f_sum_start", "wall_v_ref", "build_q",
-    "cell_count", "cell_items", "rebuild_flag",
-    "slot_partner", "slot_tangential", "slot_bond", "slot_fn", "slot_ft", "slot_lc", "slot_gap",
-    "bond_intact", "event_count", "event_bond", "event_step", "event_mode",
-    "step_index", "sim_time", "status", "min_gap", "node_offset", "node_normal",
+FIELDS = (
+    Field("body_q", "vec3", "n_bodies", "m, m, rad", "pose: centroid x, y and angle", init="model:body_q0"),
+    Field("body_qd", "vec3", "n_bodies", "m/s, m/s, rad/s", "velocity and angular velocity", init="model:body_qd0"),
+    Field("body_f", "vec3", "n_bodies", "N/m, N/m, N", "force and torque accumulated in this step"),
+    Field("body_f_last", "vec3", "n_bodies", "N/m, N/m, N", "last step's resultant (wall reactions)"),
+    Field("body_f_sum", "vec3", "n_bodies", "N/m, N/m, N", "sum of the step resultants since reset_mean_force"),
+    Field("f_sum_start", "int32", "one", "1", "the step of the last reset_mean_force"),
+    Field("wall_v_ref", "vec3", "n_bodies", "m/s", "a servo wall's slow mean velocity (its damper's reference)"),
+    Field("node_offset", "vec2", "n_nodes", "m", "node position relative to its centroid, world axes",
+          init="model:node_offset0"),
+    Field("node_normal", "vec2", "n_nodes", "1", "outward vertex normal, world axes", init="model:node_normal0"),
+    Field("bond_intact", "int32", "n_bond_rows", "1", "1 intact, 0 broken (one row when there are no bonds)",
+          init="model:bond_intact0"),
+    Field("event_count", "int32", "one", "1", "bond-breakage events so far"),
+    Field("event_bond", "int32", "n_bond_rows", "1", "breakage log: the bond (a bond breaks once: n_bonds rows)"),
+    Field("event_step", "int32", "n_bond_rows", "1", "breakage log: the step"),
+    Field("event_mode", "int32", "n_bond_rows", "1", "breakage log: the BreakMode"),
+    Field("step_index", "int32", "one", "1", "steps taken"),
+    Field("sim_time", "scalar", "one", "s", "simulated time"),
+    Field("status", "int32", "status_size", "1", "the status word (kernels/types.py StatusEntry)"),
+    Field("min_gap", "scalar", "one", "m", "smallest gap of an active contact so far", init=float("inf")),
 )
+
+# the checkpoint datasets of a State: its own fields and its Contacts' (one flat namespace)
+HISTORY_FIELDS = tuple(f.name for f in FIELDS if f.checkpoint) + tuple(
+    f.name for f in Contacts.FIELDS if f.checkpoint)
 
 
 class State:
-    def __init__(self, model):
-        T = model.types
-        d = model.device
-        s, v2, v3 = T.scalar, T.vec2, T.vec3
-        n, nn, ns = model.n_bodies, model.n_nodes, model.n_nodes * model.slots
-        self.model = model
-        self.body_q = wp.array(model.q0_np, dtype=v3, device=d)
-        self.body_qd = wp.array(model.qd0_np, dtype=v3, device=d)
-        self.body_f = wp.zeros(n, dtype=v3, device=d)
-        self.body_f_last = wp.zeros(n, dtype=v3, device=d)
-        # sum of the resultants since the last reset_mean_force, and the step of that reset
-        self.body_f_sum = wp.zeros(n, dtype=v3, device=d)
-        self.f_sum_start = wp.zeros(1, dtype=wp.int32, device=d)
-        # a servo wall's slowly averaged velocity (m/s), the reference of its damper
-        self.wall_v_ref = wp.zeros(n, dtype=v3, device=d)
-        self.node_offset = wp.zeros(nn, dtype=v2, device=d)
-        self.node_normal = wp.zeros(nn, dtype=v2, device=d)
-        # committed contact history
-        partner = np.full(ns, -1, dtype=np.int32)
-        bond = np.full(ns, -1, dtype=np.int32)
-        if model.n_bonds:
-            # intact bonds are pre-filled slots, in the order of the bond table
-            k_of = np.zeros(len(model.bond_node_np), dtype=np.int64)
-            seen: dict[int, int] = {}
-            for j, node in enumerate(model.bond_node_np):
-                k_of[j] = seen.get(int(node), 0)
-                seen[int(node)] = k_of[j] + 1
-            sl = model.bond_node_np.astype(np.int64) * model.slots + k_of
-            partner[sl] = model.bond_partner_np
-            bond[sl] = np.arange(model.n_bonds, dtype=np.int32)
-        self.slot_partner = wp.array(partner, dtype=wp.int32, device=d)
-        self.slot_tangential = wp.zeros(ns, dtype=s, device=d)
-        self.slot_bond = wp.array(bond, dtype=wp.int32, device=d)
-        self.slot_fn = wp.zeros(ns, dtype=s, device=d)
-        self.slot_ft = wp.zeros(ns, dtype=s, device=d)
-        self.slot_lc = wp.zeros(ns, dtype=s, device=d)
-        self.slot_gap = wp.zeros(ns, dtype=s, device=d)  # last step's gap (m): deep jumps are far sides
-        # this step's contact candidates (written by the narrowphase, read by the law)
-        self.c_partner = wp.full(ns, -1, dtype=wp.int32, device=d)
-        self.c_segment = wp.zeros(ns, dtype=wp.int32, device=d)
-        self.c_gap = wp.zeros(ns, dtype=s, device=d)
-        self.c_normal = wp.zeros(ns, dtype=v2, device=d)
-        self.c_arm_b = wp.zeros(ns, dtype=v2, device=d)
-        self.c_xi = wp.zeros(ns, dtype=s, device=d)  # projection's distance along the segment (m)
-        self.c_tangential = wp.zeros(ns, dtype=s, device=d)
-        self.c_lc = wp.zeros(ns, dtype=s, device=d)  # contact length carried by a loaded contact (m), else 0
-        self.c_bond = wp.full(ns, -1, dtype=wp.int32, device=d)
-        self.c_score = wp.zeros(ns, dtype=s, device=d)
-        # bonds and their breakage log (a bond breaks once, so the log never needs more rows)
-        nb = max(model.n_bonds, 1)
-        self.bond_intact = wp.array(np.ones(nb, dtype=np.int32) * (model.n_bonds > 0), dtype=wp.int32, device=d)
-        self.event_count = wp.zeros(1, dtype=wp.int32, device=d)
-        self.event_bond = wp.zeros(nb, dtype=wp.int32, device=d)
-        self.event_step = wp.zeros(nb, dtype=wp.int32, device=d)
-        self.event_mode = wp.zeros(nb, dtype=wp.int32, device=d)
-        # broadphase
-        self.build_q = wp.array(model.q0_np, dtype=v3, device=d)
-        self.cell_count = wp.zeros(model.n_cells, dtype=wp.int32, device=d)
-        self.cell_items = wp.zeros(model.n_cells * model.cell_capacity, dtype=wp.int32, device=d)
-        self.rebuild_flag = wp.ones(1, dtype=wp.int32, device=d)
-        # clock and status
-        self.step_index = wp.zeros(1, dtype=wp.int32, device=d)
-        self.sim_time = wp.zeros(1, dtype=s, device=d)
-        self.status = wp.zeros(STATUS_SIZE, dtype=wp.int32, device=d)
-        self.min_gap = wp.array([np.inf], dtype=s, device=d)
-        from .simulator import update_node_frames
+    """What a step reads and writes (see the module docstring and FIELDS); ``contacts`` holds
+    the grid, the contact slots and the candidates. Made by ``model.state()``: clones of the
+    model's initial arrays, no kernel."""
 
-        update_node_frames(model, self)
+    FIELDS = FIELDS
+
+    def __init__(self, model):
+        self.model = model
+        allocate(self, FIELDS, model)
+        self.contacts = Contacts(model)
+        self._data: dict = {}
+
+    # -- the structs the kernels take ---------------------------------------------------------
+    def _struct(self, key, make):
+        if key not in self._data:
+            self._data[key] = make(structs_for(self.model.precision))
+        return self._data[key]
+
+    def body_data(self):
+        return self._struct("body", lambda S: fill(S.BodyState(), q=self.body_q, qd=self.body_qd, f=self.body_f,
+                                                  f_last=self.body_f_last, f_sum=self.body_f_sum,
+                                                  wall_v_ref=self.wall_v_ref))
+
+    def frames_data(self):
+        return self._struct("frames", lambda S: fill(S.NodeFrames(), offset=self.node_offset, normal=self.node_normal))
+
+    def bonds_data(self):
+        m = self.model
+        return self._struct("bonds", lambda S: fill(S.Bonds(), segment=m.bond_segment, gap0=m.bond_gap0, lc=m.bond_lc,
+                                                   xi0=m.bond_xi0, intact=self.bond_intact))
+
+    def log_data(self):
+        return self._struct("log", lambda S: fill(S.EventLog(), count=self.event_count, bond=self.event_bond,
+                                                 step=self.event_step, mode=self.event_mode))
+
+    def info_data(self):
+        return self._struct("info", lambda S: fill(S.StepInfo(), step_index=self.step_index, sim_time=self.sim_time,
+                                                  status=self.status, min_gap=self.min_gap))
 
     # -- host views ---------------------------------------------------------------------------
     @property
@@ -114,20 +107,13 @@ class State:
         return float(self.sim_time.numpy()[0])
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """Host copies of every history field (what a checkpoint stores)."""
-        # .numpy() of a CPU array is a view of live memory: copy
-        return {name: getattr(self, name).numpy().copy() for name in HISTORY_FIELDS}
+        """Host copies of every checkpointed field, the contacts' included (what a checkpoint stores)."""
+        return host_arrays(self, FIELDS) | self.contacts.arrays()
 
     def load_arrays(self, arrays: dict[str, np.ndarray]) -> None:
-        """Overwrite the history fields from host arrays (a checkpoint), checking shapes."""
-        for name in HISTORY_FIELDS:
-            if name not in arrays:
-                raise ValueError(f"checkpoint is missing state field {name!r}")
-            dst = getattr(self, name)
-            src = np.asarray(arrays[name])
-            if tuple(src.shape) != tuple(dst.numpy().shape):
-                raise ValueError(f"checkpoint field {name!r} has shape {src.shape}, the model needs {dst.shape}")
-            dst.assign(wp.array(src, dtype=dst.dtype, device=dst.device))
+        """Overwrite the checkpointed fields from host arrays (a checkpoint), checking shapes."""
+        load_host_arrays(self, FIELDS, arrays)
+        self.contacts.load_arrays(arrays)
 
     def mean_force(self) -> np.ndarray:
         """Mean resultant (fx, fy, torque) of every body over the steps since the last
@@ -147,10 +133,25 @@ class State:
                     mode=self.event_mode.numpy()[:n])
 
 
+# What a scene drives, per body (meaningful for walls). The host copies (``<name>_np``, float64)
+# are the truth; ``push`` copies them to the device arrays the integrator reads.
+CONTROL_FIELDS = (
+    Field("wall_velocity", "vec3", "n_bodies", "m/s, m/s, rad/s", "imposed velocity of a wall"),
+    Field("wall_mode", "int32", "n_bodies", "1", "WallMode bits: which of x, y are force-driven (servo)"),
+    Field("wall_force", "vec2", "n_bodies", "N/m", "servo target force"),
+    Field("wall_mass", "scalar", "n_bodies", "kg/m", "servo mass"),
+    Field("wall_damping", "scalar", "n_bodies", "N s/m per m", "servo damper"),
+    Field("wall_follow_time", "scalar", "n_bodies", "s", "time constant of the damper's reference velocity"),
+)
+
+
 class Control:
+    """Wall drives (see CONTROL_FIELDS); setters validate and copy to the device, so a
+    recorded or captured step sees new values."""
+
+    FIELDS = CONTROL_FIELDS
+
     def __init__(self, model):
-        T = model.types
-        d = model.device
         n = model.n_bodies
         self.model = model
         self.wall_velocity_np = np.zeros((n, 3))
@@ -162,12 +163,32 @@ class Control:
         self.wall_mass_np = np.ones(n)
         self.wall_damping_np = np.zeros(n)
         self.wall_follow_time_np = np.zeros(n)
-        self.wall_velocity = wp.array(self.wall_velocity_np, dtype=T.vec3, device=d)
-        self.wall_mode = wp.array(self.wall_mode_np, dtype=wp.int32, device=d)
-        self.wall_force = wp.array(self.wall_force_np, dtype=T.vec2, device=d)
-        self.wall_mass = wp.array(self.wall_mass_np, dtype=T.scalar, device=d)
-        self.wall_damping = wp.array(self.wall_damping_np, dtype=T.scalar, device=d)
-        self.wall_follow_time = wp.array(self.wall_follow_time_np, dtype=T.scalar, device=d)
+        for f in CONTROL_FIELDS:
+            dtype = wp.int32 if f.dtype == "int32" else getattr(model.types, f.dtype)
+            setattr(self, f.name, wp.array(getattr(self, f.name + "_np"), dtype=dtype, device=model.device))
+        self._drive = None
+
+    def drive_data(self):
+        """The WallDrive struct the integrator takes (references these arrays)."""
+        if self._drive is None:
+            WallDrive, _ = control_structs(self.model.precision)
+            self._drive = fill(WallDrive(), velocity=self.wall_velocity, mode=self.wall_mode, force=self.wall_force,
+                               mass=self.wall_mass, damping=self.wall_damping, follow_time=self.wall_follow_time)
+        return self._drive
+
+    def host_arrays(self) -> dict[str, np.ndarray]:
+        """Copies of the host arrays, by field name (what a checkpoint stores)."""
+        return {f.name: np.array(getattr(self, f.name + "_np")) for f in CONTROL_FIELDS}
+
+    def load_host_arrays(self, arrays) -> None:
+        """Overwrite the host arrays from a checkpoint (checking shapes) and push them."""
+        for f in CONTROL_FIELDS:
+            dst = getattr(self, f.name + "_np")
+            src = np.asarray(arrays[f.name])
+            if src.shape != dst.shape:
+                raise ValueError(f"checkpoint control field {f.name!r} has shape {src.shape}, the model needs {dst.shape}")
+            dst[...] = src
+        self.push()
 
     def _wall(self, body: int) -> None:
         if not (0 <= body < self.model.n_bodies) or self.model.body_kinematic_np[body] == 0:
@@ -175,7 +196,8 @@ class Control:
 
     def push(self) -> None:
         """Copy the host arrays (*_np) to the device: call after editing them directly."""
-        for name in ("wall_velocity", "wall_mode", "wall_force", "wall_mass", "wall_damping", "wall_follow_time"):
+        for f in CONTROL_FIELDS:
+            name = f.name
             arr = getattr(self, name)
             arr.assign(wp.array(getattr(self, name + "_np"), dtype=arr.dtype, device=arr.device))
 
@@ -197,14 +219,14 @@ class Control:
         self._wall(body)
         mode = 0
         if force_x is not None:
-            mode |= MODE_FORCE_X
+            mode |= WallMode.FORCE_X
             self.wall_force_np[body, 0] = force_x
         if force_y is not None:
-            mode |= MODE_FORCE_Y
+            mode |= WallMode.FORCE_Y
             self.wall_force_np[body, 1] = force_y
         if mode and not (mass is not None and mass > 0):
             raise ValueError(f"servo mass of wall {body} must be in (0, inf) kg/m, got {mass!r}")
-        self.wall_mode_np[body] = mode
+        self.wall_mode_np[body] = int(mode)
         if mass is not None:
             self.wall_mass_np[body] = mass
         self.wall_damping_np[body] = damping

@@ -19,97 +19,92 @@ import functools
 
 import warp as wp
 
-from .types import STATUS_CELL_OVERFLOW, STATUS_NEEDED_CELL, STATUS_REBUILDS, clamp_cell, types_for, wrap_cell
+from .data import structs_for
+from .types import Status, StatusEntry, clamp_cell, types_for, wrap_cell
+
+
+@functools.cache
+def grid_struct(precision: str):
+    """The Grid struct of one precision: the layout (model) and the cell lists (contacts)."""
+    T = types_for(precision)
+    scalar, vec2, vec3 = T.scalar, T.vec2, T.vec3
+
+    @wp.struct
+    class Grid:
+        origin: vec2  # lower-left corner of cell (0, 0), m
+        inv_cell: scalar  # 1 / cell size, 1/m
+        nx: int  # columns (periodic models: the period's)
+        ny: int  # rows
+        n_cells: int
+        capacity: int  # segments a cell can list
+        inflate: scalar  # detection reach of a segment's box: detection or overlap limit, plus skin, m
+        half_skin: scalar  # a body that moved more than this since the last build triggers a rebuild, m
+        period: scalar  # period along x, m (periodic models)
+        cell_count: wp.array(dtype=wp.int32)  # segments listed per cell (keeps counting past capacity)
+        cell_items: wp.array(dtype=wp.int32)  # the segments of cell c: [c * capacity, c * capacity + count)
+        build_q: wp.array(dtype=vec3)  # body poses at the last build
+        rebuild_flag: wp.array(dtype=wp.int32)  # 1: rebuild in this step
+
+    return Grid
 
 
 @functools.cache
 def build(precision: str, periodic: bool):
     T = types_for(precision)
-    scalar, vec2, vec3 = T.scalar, T.vec2, T.vec3
+    S = structs_for(precision)
+    Grid = grid_struct(precision)
+    scalar, vec2 = T.scalar, T.vec2
 
     @wp.kernel(module="unique")
-    def grid_check(
-        # Model:
-        body_radius: wp.array(dtype=scalar),
-        half_skin: scalar,
-        period: scalar,
-        # State in:
-        body_q: wp.array(dtype=vec3),
-        build_q: wp.array(dtype=vec3),
-        # State out:
-        rebuild_flag: wp.array(dtype=wp.int32),
-    ):
+    def grid_check(bodies: S.Bodies, body_q: wp.array(dtype=T.vec3), grid: Grid):
+        """Raise the rebuild flag when a body has moved more than half the skin since the build."""
         b = wp.tid()
         q = body_q[b]
-        q0 = build_q[b]
+        q0 = grid.build_q[b]
         dx = q[0] - q0[0]
         if wp.static(periodic):
-            dx = dx - period * wp.round(dx / period)
+            dx = dx - grid.period * wp.round(dx / grid.period)
         dy = q[1] - q0[1]
-        disp = wp.sqrt(dx * dx + dy * dy) + body_radius[b] * wp.abs(q[2] - q0[2])
-        if disp > half_skin:
-            rebuild_flag[0] = 1
+        disp = wp.sqrt(dx * dx + dy * dy) + bodies.radius[b] * wp.abs(q[2] - q0[2])
+        if disp > grid.half_skin:
+            grid.rebuild_flag[0] = 1
 
     @wp.kernel(module="unique")
-    def grid_clear(
-        # Model:
-        n_cells: int,
-        n_bodies: int,
-        # State in:
-        body_q: wp.array(dtype=vec3),
-        rebuild_flag: wp.array(dtype=wp.int32),
-        # State out:
-        cell_count: wp.array(dtype=wp.int32),
-        build_q: wp.array(dtype=vec3),
-        status: wp.array(dtype=wp.int32),
-    ):
+    def grid_clear(n_bodies: int, body_q: wp.array(dtype=T.vec3), grid: Grid, status: wp.array(dtype=wp.int32)):
+        """On a rebuild: empty every cell and remember the poses of this build."""
         i = wp.tid()
-        if rebuild_flag[0] == 0:
+        if grid.rebuild_flag[0] == 0:
             return
-        if i < n_cells:
-            cell_count[i] = 0
+        if i < grid.n_cells:
+            grid.cell_count[i] = 0
         if i < n_bodies:
-            build_q[i] = body_q[i]
+            grid.build_q[i] = body_q[i]
         if i == 0:
-            status[STATUS_REBUILDS] = status[STATUS_REBUILDS] + 1
+            status[StatusEntry.REBUILDS] = status[StatusEntry.REBUILDS] + 1
 
     @wp.kernel(module="unique")
-    def grid_bin(
-        # Model:
-        node_body: wp.array(dtype=wp.int32),
-        node_next: wp.array(dtype=wp.int32),
-        seg_active: wp.array(dtype=wp.int32),
-        grid_origin: vec2,
-        inv_cell: scalar,
-        nx: int,
-        ny: int,
-        cell_capacity: int,
-        inflate: scalar,
-        # State in:
-        body_q: wp.array(dtype=vec3),
-        node_offset: wp.array(dtype=vec2),
-        rebuild_flag: wp.array(dtype=wp.int32),
-        # State out:
-        cell_count: wp.array(dtype=wp.int32),
-        cell_items: wp.array(dtype=wp.int32),
-        status: wp.array(dtype=wp.int32),
-    ):
+    def grid_bin(contour: S.Contour, body_q: wp.array(dtype=T.vec3), frames: S.NodeFrames, grid: Grid,
+                 status: wp.array(dtype=wp.int32)):
+        """On a rebuild: list segment s in every cell its inflated bounding box covers."""
         s = wp.tid()
-        if rebuild_flag[0] == 0:
+        if grid.rebuild_flag[0] == 0:
             return
-        if seg_active[s] == 0:
+        if contour.seg_active[s] == 0:
             return
-        b = node_body[s]
+        b = contour.node_body[s]
         q = body_q[b]
         c = vec2(q[0], q[1])
-        p0 = c + node_offset[s]
-        p1 = c + node_offset[node_next[s]]
-        lo = wp.min(p0, p1) - vec2(inflate, inflate) - grid_origin
-        hi = wp.max(p0, p1) + vec2(inflate, inflate) - grid_origin
+        p0 = c + frames.offset[s]
+        p1 = c + frames.offset[contour.node_next[s]]
+        inflate = grid.inflate
+        lo = wp.min(p0, p1) - vec2(inflate, inflate) - grid.origin
+        hi = wp.max(p0, p1) + vec2(inflate, inflate) - grid.origin
+        inv_cell = grid.inv_cell
+        nx = grid.nx
         ix0 = int(wp.floor(lo[0] * inv_cell))
         ix1 = int(wp.floor(hi[0] * inv_cell))
-        iy0 = clamp_cell(int(wp.floor(lo[1] * inv_cell)), ny)
-        iy1 = clamp_cell(int(wp.floor(hi[1] * inv_cell)), ny)
+        iy0 = clamp_cell(int(wp.floor(lo[1] * inv_cell)), grid.ny)
+        iy1 = clamp_cell(int(wp.floor(hi[1] * inv_cell)), grid.ny)
         if wp.static(periodic):
             # a box wider than the period wraps onto every column once
             if ix1 - ix0 >= nx:
@@ -118,17 +113,36 @@ def build(precision: str, periodic: bool):
         else:
             ix0 = clamp_cell(ix0, nx)
             ix1 = clamp_cell(ix1, nx)
+        capacity = grid.capacity
         for ix in range(ix0, ix1 + 1):
             cx = ix
             if wp.static(periodic):
                 cx = wrap_cell(ix, nx)
             for iy in range(iy0, iy1 + 1):
                 cell = iy * nx + cx
-                k = wp.atomic_add(cell_count, cell, 1)
-                if k < cell_capacity:
-                    cell_items[cell * cell_capacity + k] = s
+                k = wp.atomic_add(grid.cell_count, cell, 1)
+                if k < capacity:
+                    grid.cell_items[cell * capacity + k] = s
                 else:
-                    wp.atomic_or(status, 0, STATUS_CELL_OVERFLOW)
-                    wp.atomic_max(status, STATUS_NEEDED_CELL, k + 1)
+                    wp.atomic_or(status, 0, int(Status.CELL_OVERFLOW))
+                    wp.atomic_max(status, StatusEntry.NEEDED_CELL, k + 1)
 
     return grid_check, grid_clear, grid_bin
+
+
+def launch(model, state, record: bool = False) -> list:
+    """The broadphase of one step: check, and on a rebuild clear and bin (three launches).
+
+    Returns the recorded launch commands when ``record`` (the Simulator replays them), else [].
+    """
+    check, clear, binning = build(model.precision, model.periodic)
+    grid = state.contacts.grid_data()
+    d = model.data
+    body_q = state.body_q
+    args = [
+        (check, model.n_bodies, [d.bodies, body_q, grid]),
+        (clear, max(model.n_cells, model.n_bodies), [model.n_bodies, body_q, grid, state.status]),
+        (binning, model.n_nodes, [d.contour, body_q, state.frames_data(), grid, state.status]),
+    ]
+    cmds = [wp.launch(k, dim=n, inputs=i, device=model.device, record_cmd=record) for k, n, i in args]
+    return cmds if record else []

@@ -27,232 +27,244 @@ import functools
 
 import warp as wp
 
-from .types import (
-    BREAK_SHEAR,
-    BREAK_TENSION,
-    STATUS_BAD_BODY,
-    STATUS_BAD_STEP,
-    STATUS_DEEP_PENETRATION,
-    STATUS_EVENT_OVERFLOW,
-    types_for,
-)
+from .data import log_break, structs_for
+from .narrowphase import candidates_struct
+from .types import BreakMode, Status, StatusEntry, types_for
+
+
+@functools.cache
+def law_struct(precision: str):
+    scalar = types_for(precision).scalar
+
+    @wp.struct
+    class LawConstants:
+        """Per-pass constants of the law (laws.ContactLaw.kernel_constants), SI."""
+
+        slots: int  # contact slots per node
+        k_n: scalar  # normal stiffness, Pa/m
+        k_t: scalar  # tangential stiffness, Pa/m
+        mu: scalar  # friction coefficient
+        gamma: scalar  # damping ratio
+        k_bond: scalar  # bond stiffness in tension, Pa/m
+        t_pass: scalar  # bond tensile strength per pass, Pa
+        c_pass: scalar  # bond cohesion per pass, Pa
+        overlap_limit: scalar  # deeper overlaps stop the run (tunnelling guard), m
+
+    return LawConstants
 
 
 @functools.cache
 def build(precision: str, bonded: bool):
     T = types_for(precision)
+    S = structs_for(precision)
+    Candidates = candidates_struct(precision)
+    LawConstants = law_struct(precision)
     scalar, vec2, vec3 = T.scalar, T.vec2, T.vec3
 
     @wp.func
-    def sees(c_partner: wp.array(dtype=wp.int32), node: int, slots: int, b: int):
+    def sees(cand: Candidates, node: int, slots: int, b: int):
         """1 when ``node`` has body b among this step's contact candidates (within detection)."""
         found = int(0)
         for k in range(slots):
-            if c_partner[node * slots + k] == b:
+            if cand.partner[node * slots + k] == b:
                 found = 1
         return found
 
     @wp.func
-    def log_break(
-        bond: int,
-        mode: int,
-        step_index: wp.array(dtype=wp.int32),
-        event_count: wp.array(dtype=wp.int32),
-        event_bond: wp.array(dtype=wp.int32),
-        event_step: wp.array(dtype=wp.int32),
-        event_mode: wp.array(dtype=wp.int32),
-        status: wp.array(dtype=wp.int32),
-    ):
-        ev = wp.atomic_add(event_count, 0, 1)
-        if ev < event_bond.shape[0]:
-            event_bond[ev] = bond
-            event_step[ev] = step_index[0]
-            event_mode[ev] = mode
+    def free_contact_length(cand: Candidates, sl: int, node_prev: int, node_next: int, len_prev: scalar,
+                            len_next: scalar, slots: int, b: int):
+        """Contact length of a free contact, m: the halves of P's segments that face the partner
+        (a neighbour node that sees the same partner marks its segment as facing; none or both:
+        both halves, a corner poking into a face). That rule depends on other nodes, so it is
+        applied only while the contact carries no force: a loaded contact keeps the length it
+        had (carried in cand.lc), and its elastic force stays the gradient of k lc g^2 / 2 for
+        its whole life."""
+        lc_free = cand.lc[sl]
+        if lc_free <= scalar(0.0):
+            f_prev = sees(cand, node_prev, slots, b)
+            f_next = sees(cand, node_next, slots, b)
+            lc_free = scalar(0.5) * (len_prev + len_next)
+            if f_prev + f_next == 1:
+                lc_free = scalar(0.5) * (scalar(f_prev) * len_prev + scalar(f_next) * len_next)
+        return lc_free
+
+    @wp.func
+    def point_velocity(qd: vec3, arm: vec2):
+        """Velocity of the body point at ``arm`` from the centroid, m/s."""
+        return vec2(qd[0] - qd[2] * arm[1], qd[1] + qd[2] * arm[0])
+
+    @wp.func
+    def free_stress(gap: scalar, delta_t: scalar, law: LawConstants):
+        """Coulomb contact: (sigma_n, sigma_t, elastic tangential gap, active, sliding), Pa and m."""
+        zero = scalar(0.0)
+        sigma_n = zero
+        sigma_t = zero
+        active = int(0)
+        sliding = int(0)
+        if gap < zero:
+            active = 1
+            sigma_n = -law.k_n * gap
+            sigma_t = law.k_t * delta_t
+            cap = law.mu * sigma_n
+            if wp.abs(sigma_t) > cap:
+                sigma_t = wp.sign(sigma_t) * cap
+                delta_t = sigma_t / law.k_t
+                sliding = 1
         else:
-            wp.atomic_or(status, 0, STATUS_EVENT_OVERFLOW)
+            delta_t = zero
+        return sigma_n, sigma_t, delta_t, active, sliding
+
+    @wp.func
+    def damped_forces(sigma_n: scalar, sigma_t: scalar, lc: scalar, vn: scalar, vt: scalar, m_eff: scalar,
+                      k_norm: scalar, sliding: int, free: int, law: LawConstants):
+        """Normal and tangential force (N/m) of an active contact: the springs times L_c plus
+        the viscous dampers. A free contact neither glues (its damper must not pull a separating
+        pair together) nor exceeds Coulomb with its damper; the elastic history is kept as the
+        spring-only rule left it."""
+        fn = lc * sigma_n
+        ft = lc * sigma_t
+        cn = scalar(2.0) * law.gamma * wp.sqrt(m_eff * k_norm * lc)
+        fn = fn - cn * vn
+        if sliding == 0:
+            ct = scalar(2.0) * law.gamma * wp.sqrt(m_eff * law.k_t * lc)
+            ft = ft + ct * vt
+        if free != 0:
+            fn = wp.max(fn, scalar(0.0))
+            ft = wp.clamp(ft, -law.mu * fn, law.mu * fn)
+        return fn, ft
+
+    @wp.func
+    def clear_slot(history: S.Slots, sl: int):
+        zero = scalar(0.0)
+        history.bond[sl] = -1
+        history.tangential[sl] = zero
+        history.fn[sl] = zero
+        history.ft[sl] = zero
+        history.lc[sl] = zero
+        history.gap[sl] = zero
+
+    @wp.func
+    def scatter_pair_force(body_f: wp.array(dtype=vec3), a: int, b: int, force: vec2, arm_a: vec2, arm_b: vec2):
+        """The force on A at arm_a and the opposite one on B at arm_b (both from the common
+        contact point), with their torques."""
+        wp.atomic_add(body_f, a, vec3(force[0], force[1], arm_a[0] * force[1] - arm_a[1] * force[0]))
+        wp.atomic_add(body_f, b, vec3(-force[0], -force[1], -(arm_b[0] * force[1] - arm_b[1] * force[0])))
 
     @wp.kernel(module="unique")
     def contact_law(
-        # Model:
-        node_body: wp.array(dtype=wp.int32),
-        node_prev: wp.array(dtype=wp.int32),
-        node_next: wp.array(dtype=wp.int32),
-        seg_length: wp.array(dtype=scalar),
-        body_inv_mass: wp.array(dtype=scalar),
-        bond_gap0: wp.array(dtype=scalar),
-        bond_lc: wp.array(dtype=scalar),
-        bond_xi0: wp.array(dtype=scalar),
-        slots: int,
-        k_n: scalar,
-        k_t: scalar,
-        mu: scalar,
-        gamma: scalar,
-        k_bond: scalar,
-        t_pass: scalar,
-        c_pass: scalar,
-        overlap_limit: scalar,
+        contour: S.Contour,
+        bodies: S.Bodies,
+        bonds: S.Bonds,
+        law: LawConstants,
         dt: scalar,
-        # State in:
-        body_qd: wp.array(dtype=vec3),
-        node_offset: wp.array(dtype=vec2),
-        c_partner: wp.array(dtype=wp.int32),
-        c_gap: wp.array(dtype=scalar),
-        c_normal: wp.array(dtype=vec2),
-        c_arm_b: wp.array(dtype=vec2),
-        c_xi: wp.array(dtype=scalar),
-        c_tangential: wp.array(dtype=scalar),
-        c_lc: wp.array(dtype=scalar),
-        c_bond: wp.array(dtype=wp.int32),
-        step_index: wp.array(dtype=wp.int32),
-        # State out:
-        slot_partner: wp.array(dtype=wp.int32),
-        slot_tangential: wp.array(dtype=scalar),
-        slot_bond: wp.array(dtype=wp.int32),
-        slot_fn: wp.array(dtype=scalar),
-        slot_ft: wp.array(dtype=scalar),
-        slot_lc: wp.array(dtype=scalar),
-        slot_gap: wp.array(dtype=scalar),
-        body_f: wp.array(dtype=vec3),
-        bond_intact: wp.array(dtype=wp.int32),
-        event_count: wp.array(dtype=wp.int32),
-        event_bond: wp.array(dtype=wp.int32),
-        event_step: wp.array(dtype=wp.int32),
-        event_mode: wp.array(dtype=wp.int32),
-        status: wp.array(dtype=wp.int32),
-        min_gap: wp.array(dtype=scalar),
+        body: S.BodyState,
+        frames: S.NodeFrames,
+        cand: Candidates,
+        history: S.Slots,
+        log: S.EventLog,
+        info: S.StepInfo,
     ):
         i = wp.tid()
-        a = node_body[i]
-        ip = node_prev[i]
-        inx = node_next[i]
-        len_prev = seg_length[ip]
-        len_next = seg_length[i]
-        arm_a = node_offset[i]
-        qda = body_qd[a]
+        slots = law.slots
+        a = contour.node_body[i]
+        ip = contour.node_prev[i]
+        inx = contour.node_next[i]
+        len_prev = contour.seg_length[ip]
+        len_next = contour.seg_length[i]
+        arm_a = frames.offset[i]
+        qda = body.qd[a]
         zero = scalar(0.0)
         for k in range(slots):
             sl = i * slots + k
-            b = c_partner[sl]
-            slot_partner[sl] = b
+            b = cand.partner[sl]
+            history.partner[sl] = b
             if b < 0:
-                slot_bond[sl] = -1
-                slot_tangential[sl] = zero
-                slot_fn[sl] = zero
-                slot_ft[sl] = zero
-                slot_lc[sl] = zero
-                slot_gap[sl] = zero
+                clear_slot(history, sl)
                 continue
-            # Contact length of a free contact: the halves of P's segments that face the partner
-            # (a neighbour node that sees the same partner marks its segment as facing; none or
-            # both: both halves, a corner poking into a face). That rule depends on other nodes,
-            # so it is applied only while the contact carries no force: a loaded contact keeps the
-            # length it had (carried in c_lc), and its elastic force stays the gradient of
-            # k lc g^2 / 2 for its whole life. An intact bond uses the length fixed when it was made.
-            lc_free = c_lc[sl]
-            if lc_free <= zero:
-                f_prev = sees(c_partner, ip, slots, b)
-                f_next = sees(c_partner, inx, slots, b)
-                lc_free = scalar(0.5) * (len_prev + len_next)
-                if f_prev + f_next == 1:
-                    lc_free = scalar(0.5) * (scalar(f_prev) * len_prev + scalar(f_next) * len_next)
+            lc_free = free_contact_length(cand, sl, ip, inx, len_prev, len_next, slots, b)
             lc = lc_free
-            gap = c_gap[sl]
-            n = c_normal[sl]
+            gap = cand.gap[sl]
+            n = cand.normal[sl]
             tang = vec2(-n[1], n[0])
             # One contact point C, midway between P and its projection on B: velocities are
             # compared and the force pair is applied there, so a rigid co-rotation of A and B
             # loads no spring and the pair exerts no net torque (angular momentum is conserved).
             half = scalar(0.5) * gap * n
             arm_ca = arm_a - half
-            arm_b = c_arm_b[sl] + half
-            va = vec2(qda[0] - qda[2] * arm_ca[1], qda[1] + qda[2] * arm_ca[0])
-            qdb = body_qd[b]
-            vb = vec2(qdb[0] - qdb[2] * arm_b[1], qdb[1] + qdb[2] * arm_b[0])
-            vrel = va - vb
+            arm_b = cand.arm_b[sl] + half
+            vrel = point_velocity(qda, arm_ca) - point_velocity(body.qd[b], arm_b)
             vn = wp.dot(vrel, n)
             vt = wp.dot(vrel, tang)
-            delta_t = c_tangential[sl] + vt * dt
-            m_eff = scalar(1.0) / (body_inv_mass[a] + body_inv_mass[b])
+            delta_t = cand.tangential[sl] + vt * dt
+            m_eff = scalar(1.0) / (bodies.inv_mass[a] + bodies.inv_mass[b])
             sigma_n = zero
             sigma_t = zero
-            k_norm = k_n
+            k_norm = law.k_n
             active = int(0)
             sliding = int(0)
-            bond = c_bond[sl]
+            bond = cand.bond[sl]
             intact = int(0)
             if wp.static(bonded):
                 if bond >= 0:
                     intact = 1
-                    lc = bond_lc[bond]
+                    lc = bonds.lc[bond]
                     # gaps are measured from the bond's reference gap: a freshly bonded grain
                     # starts exactly stress-free
-                    g = gap - bond_gap0[bond]
+                    g = gap - bonds.gap0[bond]
                     if g > zero:
-                        k_norm = k_bond
+                        k_norm = law.k_bond
                     sigma_n = -k_norm * g
                     # The tangential gap of a bond is total, not incremental: how far the node's
                     # projection has moved along the bond's own segment since the bond was made.
                     # A function of the two poses, it derives from a potential (the incremental
                     # sum of relative velocities in a turning frame does not, and an undamped
                     # vibrating grain crept up in energy with it).
-                    delta_t = c_xi[sl] - bond_xi0[bond]
-                    sigma_t = k_t * delta_t
-                    if -sigma_n > t_pass:
+                    delta_t = cand.xi[sl] - bonds.xi0[bond]
+                    sigma_t = law.k_t * delta_t
+                    if -sigma_n > law.t_pass:
                         intact = 0
-                        log_break(bond, BREAK_TENSION, step_index, event_count, event_bond, event_step, event_mode, status)
-                    elif wp.abs(sigma_t) > c_pass + mu * wp.max(sigma_n, zero):
+                        log_break(log, bond, int(BreakMode.TENSION), info.step_index[0], info.status)
+                    elif wp.abs(sigma_t) > law.c_pass + law.mu * wp.max(sigma_n, zero):
                         intact = 0
-                        log_break(bond, BREAK_SHEAR, step_index, event_count, event_bond, event_step, event_mode, status)
+                        log_break(log, bond, int(BreakMode.SHEAR), info.step_index[0], info.status)
                     if intact == 0:
-                        bond_intact[bond] = 0
+                        bonds.intact[bond] = 0
                         bond = -1
                     else:
                         active = 1
             if intact == 0:
-                k_norm = k_n
+                k_norm = law.k_n
                 lc = lc_free
-                if gap < zero:
-                    active = 1
-                    sigma_n = -k_n * gap
-                    sigma_t = k_t * delta_t
-                    cap = mu * sigma_n
-                    if wp.abs(sigma_t) > cap:
-                        sigma_t = wp.sign(sigma_t) * cap
-                        delta_t = sigma_t / k_t
-                        sliding = 1
-                else:
-                    sigma_n = zero
-                    sigma_t = zero
-                    delta_t = zero
+                sigma_n, sigma_t, delta_t, active, sliding = free_stress(gap, delta_t, law)
             fn = lc * sigma_n
             ft = lc * sigma_t
             if active != 0:
-                cn = scalar(2.0) * gamma * wp.sqrt(m_eff * k_norm * lc)
-                fn = fn - cn * vn
-                if sliding == 0:
-                    ct = scalar(2.0) * gamma * wp.sqrt(m_eff * k_t * lc)
-                    ft = ft + ct * vt
-                if intact == 0:
-                    # A free contact neither glues (its damper must not pull a separating pair
-                    # together) nor exceeds Coulomb with its damper: the elastic history is kept
-                    # as the spring-only rule left it.
-                    fn = wp.max(fn, zero)
-                    ft = wp.clamp(ft, -mu * fn, mu * fn)
-                wp.atomic_min(min_gap, 0, gap)
-                if gap < -overlap_limit:
+                fn, ft = damped_forces(sigma_n, sigma_t, lc, vn, vt, m_eff, k_norm, sliding, 1 - intact, law)
+                wp.atomic_min(info.min_gap, 0, gap)
+                if gap < -law.overlap_limit:
                     # far beyond what the law allows: the next steps may tunnel through
-                    if (wp.atomic_or(status, 0, STATUS_DEEP_PENETRATION) & STATUS_DEEP_PENETRATION) == 0:
-                        status[STATUS_BAD_BODY] = a
-                        status[STATUS_BAD_STEP] = step_index[0]
-            slot_tangential[sl] = delta_t
-            slot_bond[sl] = bond
-            slot_fn[sl] = fn
-            slot_ft[sl] = ft
-            slot_lc[sl] = lc
-            slot_gap[sl] = gap
+                    flag = int(Status.DEEP_PENETRATION)
+                    if (wp.atomic_or(info.status, 0, flag) & flag) == 0:
+                        info.status[StatusEntry.BAD_BODY] = a
+                        info.status[StatusEntry.BAD_STEP] = info.step_index[0]
+            history.tangential[sl] = delta_t
+            history.bond[sl] = bond
+            history.fn[sl] = fn
+            history.ft[sl] = ft
+            history.lc[sl] = lc
+            history.gap[sl] = gap
             if active != 0:
-                force = fn * n - ft * tang
-                wp.atomic_add(body_f, a, vec3(force[0], force[1], arm_ca[0] * force[1] - arm_ca[1] * force[0]))
-                wp.atomic_add(body_f, b, vec3(-force[0], -force[1], -(arm_b[0] * force[1] - arm_b[1] * force[0])))
+                scatter_pair_force(body.f, a, b, fn * n - ft * tang, arm_ca, arm_b)
 
     return contact_law
+
+
+def launch(model, state, dt: float, record: bool = False) -> list:
+    """Evaluate the law on every node's candidates and add the pair forces (one launch)."""
+    kern = build(model.precision, model.bonded)
+    c = state.contacts
+    inputs = [model.data.contour, model.data.bodies, state.bonds_data(), model.data.law, model.types.scalar(dt),
+              state.body_data(), state.frames_data(), c.candidates_data(), c.slots_data(), state.log_data(),
+              state.info_data()]
+    cmd = wp.launch(kern, dim=model.n_nodes, inputs=inputs, device=model.device, record_cmd=record)
+    return [cmd] if record else []

@@ -8,8 +8,12 @@ a follow time, or 0). Rotation of walls is always imposed.
 
 The kernel also: keeps the last step's resultant force per body (the wall reactions that scenes
 record) and its running sum (for means over a record), zeroes the accumulator for the next
-step, wraps positions across a periodic seam, flags non-finite or runaway bodies, and advances
-the device-side step counter and clock.
+step, wraps positions across a periodic seam and flags non-finite or runaway bodies. Then the
+node frames follow the new poses, and ``finish_step`` (one thread) does the step's
+housekeeping: it lowers the broadphase's rebuild flag and advances the device step counter and
+clock. That kernel ends the step rather than beginning the next one: every kernel of a step
+reads the number of the step it is working on (breakage events and error messages carry it),
+and the first step of a fresh or restored state must see the rebuild flag raised.
 """
 
 
@@ -17,131 +21,174 @@ import functools
 
 import warp as wp
 
-from .types import STATUS_BAD_BODY, STATUS_BAD_STEP, STATUS_NONFINITE, STATUS_RUNAWAY, types_for
+from .broadphase import grid_struct
+from .data import structs_for
+from .types import Status, StatusEntry, WallMode, types_for
 
-MODE_FORCE_X = 1
-MODE_FORCE_Y = 2
+MODE_FORCE_X = int(WallMode.FORCE_X)
+MODE_FORCE_Y = int(WallMode.FORCE_Y)
+
+
+@functools.cache
+def control_structs(precision: str):
+    T = types_for(precision)
+    scalar, vec2, vec3 = T.scalar, T.vec2, T.vec3
+
+    @wp.struct
+    class WallDrive:
+        """What a scene drives, per body (Control); meaningful for walls only."""
+
+        velocity: wp.array(dtype=vec3)  # imposed (vx, vy, omega), m/s, m/s, rad/s
+        mode: wp.array(dtype=wp.int32)  # WallMode bits: which of x, y are force-driven
+        force: wp.array(dtype=vec2)  # servo target force, N/m
+        mass: wp.array(dtype=scalar)  # servo mass, kg/m
+        damping: wp.array(dtype=scalar)  # servo damper, N s/m per m
+        follow_time: wp.array(dtype=scalar)  # time constant of the damper's reference velocity, s
+
+    @wp.struct
+    class Motion:
+        """Constants of the integration (model)."""
+
+        gravity: vec2  # m/s^2
+        period_x0: scalar  # left end of the period, m
+        period: scalar  # period along x, m
+        runaway_step: scalar  # a free body moving more than this in one step is an error, m
+
+    return WallDrive, Motion
 
 
 @functools.cache
 def build(precision: str, periodic: bool):
     T = types_for(precision)
+    S = structs_for(precision)
+    Grid = grid_struct(precision)
+    WallDrive, Motion = control_structs(precision)
     scalar, vec2, vec3 = T.scalar, T.vec2, T.vec3
 
-    @wp.kernel(module="unique")
-    def integrate(
-        # Model:
-        body_inv_mass: wp.array(dtype=scalar),
-        body_inv_inertia: wp.array(dtype=scalar),
-        body_kinematic: wp.array(dtype=wp.int32),
-        gravity: vec2,
-        period_x0: scalar,
-        period: scalar,
-        runaway_step: scalar,
-        dt: scalar,
-        # Control:
-        wall_velocity: wp.array(dtype=vec3),
-        wall_mode: wp.array(dtype=wp.int32),
-        wall_force: wp.array(dtype=vec2),
-        wall_mass: wp.array(dtype=scalar),
-        wall_damping: wp.array(dtype=scalar),
-        wall_follow_time: wp.array(dtype=scalar),
-        # State in/out (each thread owns its body):
-        body_q: wp.array(dtype=vec3),
-        body_qd: wp.array(dtype=vec3),
-        body_f: wp.array(dtype=vec3),
-        body_f_last: wp.array(dtype=vec3),
-        body_f_sum: wp.array(dtype=vec3),
-        wall_v_ref: wp.array(dtype=vec3),
-        step_index: wp.array(dtype=wp.int32),
-        sim_time: wp.array(dtype=scalar),
-        status: wp.array(dtype=wp.int32),
-    ):
-        b = wp.tid()
-        f = body_f[b]
-        body_f_last[b] = f
-        body_f_sum[b] = body_f_sum[b] + f  # a record's mean force (State.mean_force)
-        body_f[b] = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
-        q = body_q[b]
-        v = body_qd[b]
-        if body_kinematic[b] != 0:
-            mode = wall_mode[b]
-            imposed = wall_velocity[b]
-            vx = imposed[0]
-            vy = imposed[1]
-            target = wall_force[b]
-            # The damper acts on the wall's velocity relative to its own slow mean velocity
-            # (an exponential average over wall_follow_time): it damps ringing, but a wall that
-            # must keep moving (riding a dilating gouge) is not resisted, so it does not bias the
-            # force by c v. wall_follow_time = 0 keeps the reference at rest (plain damper).
-            ref = wall_v_ref[b]
-            if (mode & MODE_FORCE_X) != 0:
-                vx = v[0] + (f[0] + target[0] - wall_damping[b] * (v[0] - ref[0])) / wall_mass[b] * dt
-            if (mode & MODE_FORCE_Y) != 0:
-                vy = v[1] + (f[1] + target[1] - wall_damping[b] * (v[1] - ref[1])) / wall_mass[b] * dt
-            v = vec3(vx, vy, imposed[2])
-            tf = wall_follow_time[b]
-            if tf > scalar(0.0):
-                w = wp.min(dt / tf, scalar(1.0))
-                wall_v_ref[b] = ref + (v - ref) * w
+    @wp.func
+    def wall_velocity(b: int, v: vec3, f: vec3, drive: WallDrive, body: S.BodyState, dt: scalar):
+        """A wall's new velocity: imposed, or servo-driven on its force-driven axes (and the
+        update of the damper's slow reference velocity)."""
+        mode = drive.mode[b]
+        imposed = drive.velocity[b]
+        vx = imposed[0]
+        vy = imposed[1]
+        target = drive.force[b]
+        # The damper acts on the wall's velocity relative to its own slow mean velocity (an
+        # exponential average over follow_time): it damps ringing, but a wall that must keep
+        # moving (riding a dilating gouge) is not resisted, so it does not bias the force by
+        # c v. follow_time = 0 keeps the reference at rest (plain damper).
+        ref = body.wall_v_ref[b]
+        if (mode & MODE_FORCE_X) != 0:
+            vx = v[0] + (f[0] + target[0] - drive.damping[b] * (v[0] - ref[0])) / drive.mass[b] * dt
+        if (mode & MODE_FORCE_Y) != 0:
+            vy = v[1] + (f[1] + target[1] - drive.damping[b] * (v[1] - ref[1])) / drive.mass[b] * dt
+        v = vec3(vx, vy, imposed[2])
+        tf = drive.follow_time[b]
+        if tf > scalar(0.0):
+            w = wp.min(dt / tf, scalar(1.0))
+            body.wall_v_ref[b] = ref + (v - ref) * w
+        return v
+
+    @wp.func
+    def wrap_periodic(q: vec3, kinematic: int, motion: Motion):
+        """Free bodies wrap into [x0, x0 + period); walls (which span the period) are only kept
+        near the domain, without a jump in their reactions."""
+        period_x0 = motion.period_x0
+        period = motion.period
+        if kinematic == 0:
+            r = wp.mod(q[0] - period_x0, period)  # keeps the sign of its argument
+            if r < scalar(0.0):
+                r = r + period
+            if r >= period:
+                r = r - period
+            q = vec3(period_x0 + r, q[1], q[2])
         else:
-            im = body_inv_mass[b]
+            if q[0] - period_x0 > scalar(1.5) * period:
+                q = vec3(q[0] - period, q[1], q[2])
+            if q[0] - period_x0 < scalar(-0.5) * period:
+                q = vec3(q[0] + period, q[1], q[2])
+        return q
+
+    @wp.func
+    def flag_bad_body(b: int, q: vec3, v: vec3, kinematic: int, motion: Motion, dt: scalar, info: S.StepInfo):
+        if not (wp.isfinite(q) and wp.isfinite(v)):
+            flag = int(Status.NONFINITE)
+            if (wp.atomic_or(info.status, 0, flag) & flag) == 0:
+                info.status[StatusEntry.BAD_BODY] = b
+                info.status[StatusEntry.BAD_STEP] = info.step_index[0]
+        elif kinematic == 0 and wp.sqrt(v[0] * v[0] + v[1] * v[1]) * dt > motion.runaway_step:
+            if (wp.atomic_or(info.status, 0, int(Status.RUNAWAY)) & int(Status.RUNAWAY | Status.NONFINITE)) == 0:
+                info.status[StatusEntry.BAD_BODY] = b
+                info.status[StatusEntry.BAD_STEP] = info.step_index[0]
+
+    @wp.kernel(module="unique")
+    def integrate(bodies: S.Bodies, motion: Motion, dt: scalar, drive: WallDrive, body: S.BodyState,
+                  info: S.StepInfo):
+        b = wp.tid()
+        f = body.f[b]
+        body.f_last[b] = f
+        body.f_sum[b] = body.f_sum[b] + f  # a record's mean force (State.mean_force)
+        body.f[b] = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
+        q = body.q[b]
+        v = body.qd[b]
+        kinematic = bodies.kinematic[b]
+        if kinematic != 0:
+            v = wall_velocity(b, v, f, drive, body, dt)
+        else:
+            im = bodies.inv_mass[b]
+            gravity = motion.gravity
             v = vec3(
                 v[0] + (f[0] * im + gravity[0]) * dt,
                 v[1] + (f[1] * im + gravity[1]) * dt,
-                v[2] + f[2] * body_inv_inertia[b] * dt,
+                v[2] + f[2] * bodies.inv_inertia[b] * dt,
             )
         q = q + v * dt
         if wp.static(periodic):
-            if body_kinematic[b] == 0:
-                r = wp.mod(q[0] - period_x0, period)  # keeps the sign of its argument
-                if r < scalar(0.0):
-                    r = r + period
-                if r >= period:
-                    r = r - period
-                q = vec3(period_x0 + r, q[1], q[2])
-            else:
-                # walls span the period: keep them near the domain without a jump
-                if q[0] - period_x0 > scalar(1.5) * period:
-                    q = vec3(q[0] - period, q[1], q[2])
-                if q[0] - period_x0 < scalar(-0.5) * period:
-                    q = vec3(q[0] + period, q[1], q[2])
-        body_q[b] = q
-        body_qd[b] = v
-        if not (wp.isfinite(q) and wp.isfinite(v)):
-            if (wp.atomic_or(status, 0, STATUS_NONFINITE) & STATUS_NONFINITE) == 0:
-                status[STATUS_BAD_BODY] = b
-                status[STATUS_BAD_STEP] = step_index[0]
-        elif body_kinematic[b] == 0 and wp.sqrt(v[0] * v[0] + v[1] * v[1]) * dt > runaway_step:
-            if (wp.atomic_or(status, 0, STATUS_RUNAWAY) & (STATUS_RUNAWAY | STATUS_NONFINITE)) == 0:
-                status[STATUS_BAD_BODY] = b
-                status[STATUS_BAD_STEP] = step_index[0]
+            q = wrap_periodic(q, kinematic, motion)
+        body.q[b] = q
+        body.qd[b] = v
+        flag_bad_body(b, q, v, kinematic, motion, dt, info)
 
     @wp.kernel(module="unique")
-    def update_node_frames(
-        # Model:
-        node_body: wp.array(dtype=wp.int32),
-        node_local: wp.array(dtype=vec2),
-        node_normal_local: wp.array(dtype=vec2),
-        # State in:
-        body_q: wp.array(dtype=vec3),
-        dt: scalar,
-        # State out:
-        node_offset: wp.array(dtype=vec2),
-        node_normal: wp.array(dtype=vec2),
-        step_index: wp.array(dtype=wp.int32),
-        sim_time: wp.array(dtype=scalar),
-    ):
+    def update_node_frames(contour: S.Contour, body_q: wp.array(dtype=vec3), frames: S.NodeFrames):
+        """Each node's world offset from its centroid and its vertex normal, at the new poses."""
         i = wp.tid()
-        if i == 0:  # here, not in integrate, whose threads read the step number for messages
-            step_index[0] = step_index[0] + 1
-            sim_time[0] = sim_time[0] + dt
-        th = body_q[node_body[i]][2]
+        th = body_q[contour.node_body[i]][2]
         c = wp.cos(th)
         s = wp.sin(th)
-        r = node_local[i]
-        node_offset[i] = vec2(c * r[0] - s * r[1], s * r[0] + c * r[1])
-        nl = node_normal_local[i]
-        node_normal[i] = vec2(c * nl[0] - s * nl[1], s * nl[0] + c * nl[1])
+        r = contour.node_local[i]
+        frames.offset[i] = vec2(c * r[0] - s * r[1], s * r[0] + c * r[1])
+        nl = contour.node_normal_local[i]
+        frames.normal[i] = vec2(c * nl[0] - s * nl[1], s * nl[0] + c * nl[1])
 
-    return integrate, update_node_frames
+    @wp.kernel(module="unique")
+    def finish_step(dt: scalar, grid: Grid, info: S.StepInfo):
+        """The step's housekeeping, one thread: the grid is built for this step; count it."""
+        grid.rebuild_flag[0] = 0
+        info.step_index[0] = info.step_index[0] + 1
+        info.sim_time[0] = info.sim_time[0] + dt
+
+    return integrate, update_node_frames, finish_step
+
+
+def launch(model, state, control, dt: float, record: bool = False) -> list:
+    """Integrate the bodies, move the node frames and finish the step (three launches)."""
+    integ, frames_kernel, finish = build(model.precision, model.periodic)
+    s_dt = model.types.scalar(dt)
+    frames = state.frames_data()
+    args = [
+        (integ, model.n_bodies, [model.data.bodies, model.data.motion, s_dt, control.drive_data(), state.body_data(),
+                                 state.info_data()]),
+        (frames_kernel, model.n_nodes, [model.data.contour, state.body_q, frames]),
+        (finish, 1, [s_dt, state.contacts.grid_data(), state.info_data()]),
+    ]
+    cmds = [wp.launch(k, dim=n, inputs=i, device=model.device, record_cmd=record) for k, n, i in args]
+    return cmds if record else []
+
+
+def update_node_frames(model, state) -> None:
+    """Node frames at the state's current poses (no step taken)."""
+    _, frames_kernel, _ = build(model.precision, model.periodic)
+    wp.launch(frames_kernel, dim=model.n_nodes, inputs=[model.data.contour, state.body_q, state.frames_data()],
+              device=model.device)

@@ -20,112 +20,185 @@ import functools
 
 import warp as wp
 
-from .types import (
-    BREAK_LOST,
-    STATUS_EVENT_OVERFLOW,
-    STATUS_NEEDED_SLOTS,
-    STATUS_SLOT_OVERFLOW,
-    clamp_cell,
-    types_for,
-    wrap_cell,
-)
-
+from .broadphase import grid_struct
+from .data import log_break, structs_for
+from .types import BreakMode, Status, StatusEntry, clamp_cell, types_for, wrap_cell
 
 PROJECTION_TOLERANCE = 1e-6  # relative to the segment length
-BONDED_PROJECTION_TOLERANCE = 0.5  # for partners the node is bonded to (see the loop)
+BONDED_PROJECTION_TOLERANCE = 0.5  # for partners the node is bonded to (see find_partner_segment)
+TIE_EPS = 1e-6  # relative facing tie-break (m per m of segment length)
+
+
+@functools.cache
+def candidates_struct(precision: str):
+    """This step's contact candidates, ``slots`` per node (written here, read by the law)."""
+    T = types_for(precision)
+    scalar, vec2 = T.scalar, T.vec2
+
+    @wp.struct
+    class Candidates:
+        partner: wp.array(dtype=wp.int32)  # partner body, -1 for none
+        segment: wp.array(dtype=wp.int32)  # the partner segment (its first node) the node projects on
+        gap: wp.array(dtype=scalar)  # signed gap along the segment's normal, m (negative: overlap)
+        normal: wp.array(dtype=vec2)  # the segment's outward normal (from B toward the node)
+        arm_b: wp.array(dtype=vec2)  # the projection point relative to B's centroid, m
+        xi: wp.array(dtype=scalar)  # the projection's distance from the segment's first node, m
+        tangential: wp.array(dtype=scalar)  # carried elastic tangential gap of a free contact, m
+        lc: wp.array(dtype=scalar)  # carried contact length of a loaded contact, m (else 0)
+        bond: wp.array(dtype=wp.int32)  # the intact bond this contact continues, -1 for none
+        score: wp.array(dtype=scalar)  # |gap| plus the facing tie-break: the best segment wins
+
+    return Candidates
+
+
+@functools.cache
+def detection_struct(precision: str):
+    scalar = types_for(precision).scalar
+
+    @wp.struct
+    class Detection:
+        slots: int  # contact slots per node
+        detection: scalar  # a candidate's gap must be below this, m
+        penetration_limit: scalar  # candidates deeper than this are far sides, not contacts, m
+        new_contact_limit: scalar  # a contact not known last step must be shallower than this, m
+        tie_eps: scalar  # facing tie-break, m per m of segment length
+        period: scalar  # period along x, m (periodic models)
+
+    return Detection
 
 
 @functools.cache
 def build(precision: str, periodic: bool):
     T = types_for(precision)
+    S = structs_for(precision)
+    Grid = grid_struct(precision)
+    Candidates = candidates_struct(precision)
+    Detection = detection_struct(precision)
     scalar, vec2, vec3 = T.scalar, T.vec2, T.vec3
+
+    @wp.func
+    def cell_of(p: vec2, grid: Grid):
+        """The grid cell of a point (relative to the grid's origin)."""
+        ix = int(wp.floor(p[0] * grid.inv_cell))
+        if wp.static(periodic):
+            ix = wrap_cell(ix, grid.nx)
+        else:
+            ix = clamp_cell(ix, grid.nx)
+        iy = clamp_cell(int(wp.floor(p[1] * grid.inv_cell)), grid.ny)
+        return iy * grid.nx + ix
+
+    @wp.func
+    def known_partner(history: S.Slots, bonds: S.Bonds, base: int, b: int, det: Detection):
+        """What last step's history says about partner b: the deepest gap a candidate may have
+        (a known contact may deepen slowly, a new one must start shallow), and the segment of
+        an intact bond with b (-1: none)."""
+        floor = -det.new_contact_limit
+        own_segment = int(-1)
+        for m in range(det.slots):
+            if history.partner[base + m] == b:
+                floor = wp.max(-det.penetration_limit, wp.min(history.gap[base + m], scalar(0.0)) - det.new_contact_limit)
+                pb = history.bond[base + m]
+                if pb >= 0:
+                    if bonds.intact[pb] != 0:
+                        own_segment = bonds.segment[pb]
+        return floor, own_segment
+
+    @wp.func
+    def open_slot(cand: Candidates, base: int, b: int, n_found: int, score: scalar, slots: int):
+        """This partner's candidate slot (opened if new, with a score any segment beats), or -1
+        when the node's slots are full; returns (slot, n_found)."""
+        slot = int(-1)
+        for k in range(n_found):
+            if cand.partner[base + k] == b:
+                slot = k
+        if slot < 0:
+            if n_found < slots:
+                slot = n_found
+                n_found = n_found + 1
+                cand.partner[base + slot] = b
+                cand.score[base + slot] = score + scalar(1.0)
+        return slot, n_found
+
+    @wp.func
+    def carry_history(cand: Candidates, history: S.Slots, bonds: S.Bonds, base: int, n_found: int, slots: int):
+        """Copy last step's tangential gap, contact length (loaded contacts only) and intact
+        bond of the same partner into this step's candidates."""
+        for k in range(n_found):
+            cand.tangential[base + k] = scalar(0.0)
+            cand.lc[base + k] = scalar(0.0)
+            cand.bond[base + k] = -1
+            b = cand.partner[base + k]
+            for m in range(slots):
+                if history.partner[base + m] == b:
+                    cand.tangential[base + k] = history.tangential[base + m]
+                    if history.gap[base + m] < scalar(0.0):
+                        # a loaded contact keeps its contact length (see contact_law.py)
+                        cand.lc[base + k] = history.lc[base + m]
+                    bond = history.bond[base + m]
+                    if bond >= 0:
+                        if bonds.intact[bond] != 0:
+                            cand.bond[base + k] = bond
+
+    @wp.func
+    def break_lost_bonds(cand: Candidates, history: S.Slots, bonds: S.Bonds, log: S.EventLog, base: int,
+                         n_found: int, slots: int, step: int, status: wp.array(dtype=wp.int32)):
+        """An intact bond whose contact was not found this step is broken for good (LOST)."""
+        for m in range(slots):
+            bond = history.bond[base + m]
+            if history.partner[base + m] >= 0 and bond >= 0:
+                if bonds.intact[bond] != 0:
+                    kept = int(0)
+                    for k in range(n_found):
+                        if cand.bond[base + k] == bond:
+                            kept = 1
+                    if kept == 0:
+                        bonds.intact[bond] = 0
+                        log_break(log, bond, int(BreakMode.LOST), step, status)
 
     @wp.kernel(module="unique")
     def narrowphase(
-        # Model:
-        node_body: wp.array(dtype=wp.int32),
-        node_next: wp.array(dtype=wp.int32),
-        body_kinematic: wp.array(dtype=wp.int32),
-        bond_segment: wp.array(dtype=wp.int32),
-        grid_origin: vec2,
-        inv_cell: scalar,
-        nx: int,
-        ny: int,
-        cell_capacity: int,
-        slots: int,
-        detection: scalar,
-        penetration_limit: scalar,
-        new_contact_limit: scalar,
-        tie_eps: scalar,
-        period: scalar,
-        # State in:
+        contour: S.Contour,
+        bodies: S.Bodies,
+        bonds: S.Bonds,
+        grid: Grid,
+        det: Detection,
         body_q: wp.array(dtype=vec3),
-        node_offset: wp.array(dtype=vec2),
-        node_normal: wp.array(dtype=vec2),
-        cell_count: wp.array(dtype=wp.int32),
-        cell_items: wp.array(dtype=wp.int32),
-        slot_partner: wp.array(dtype=wp.int32),
-        slot_tangential: wp.array(dtype=scalar),
-        slot_bond: wp.array(dtype=wp.int32),
-        slot_gap: wp.array(dtype=scalar),
-        slot_lc: wp.array(dtype=scalar),
-        step_index: wp.array(dtype=wp.int32),
-        # State out (per-step contact candidates, bond flags, log, status):
-        c_partner: wp.array(dtype=wp.int32),
-        c_segment: wp.array(dtype=wp.int32),
-        c_gap: wp.array(dtype=scalar),
-        c_normal: wp.array(dtype=vec2),
-        c_arm_b: wp.array(dtype=vec2),
-        c_xi: wp.array(dtype=scalar),
-        c_tangential: wp.array(dtype=scalar),
-        c_lc: wp.array(dtype=scalar),
-        c_bond: wp.array(dtype=wp.int32),
-        c_score: wp.array(dtype=scalar),
-        bond_intact: wp.array(dtype=wp.int32),
-        event_count: wp.array(dtype=wp.int32),
-        event_bond: wp.array(dtype=wp.int32),
-        event_step: wp.array(dtype=wp.int32),
-        event_mode: wp.array(dtype=wp.int32),
-        rebuild_flag: wp.array(dtype=wp.int32),
-        status: wp.array(dtype=wp.int32),
+        frames: S.NodeFrames,
+        history: S.Slots,
+        cand: Candidates,
+        log: S.EventLog,
+        info: S.StepInfo,
     ):
         i = wp.tid()
-        if i == 0:
-            rebuild_flag[0] = 0  # the grid kernels of this step have all run
+        slots = det.slots
         base = i * slots
         for k in range(slots):
-            c_partner[base + k] = -1
-        a = node_body[i]
-        kin_a = body_kinematic[a]
+            cand.partner[base + k] = -1
+        a = contour.node_body[i]
+        kin_a = bodies.kinematic[a]
         qa = body_q[a]
         ca = vec2(qa[0], qa[1])
-        arm_a = node_offset[i]
-        nv = node_normal[i]
-        p = ca + arm_a - grid_origin
-        ix = int(wp.floor(p[0] * inv_cell))
-        if wp.static(periodic):
-            ix = wrap_cell(ix, nx)
-        else:
-            ix = clamp_cell(ix, nx)
-        iy = clamp_cell(int(wp.floor(p[1] * inv_cell)), ny)
-        cell = iy * nx + ix
-        n_items = wp.min(cell_count[cell], cell_capacity)
+        arm_a = frames.offset[i]
+        nv = frames.normal[i]
+        cell = cell_of(ca + arm_a - grid.origin, grid)
+        capacity = grid.capacity
+        n_items = wp.min(grid.cell_count[cell], capacity)
         n_found = int(0)
         overflow = int(0)
         for j in range(n_items):
-            s = cell_items[cell * cell_capacity + j]
-            b = node_body[s]
+            s = grid.cell_items[cell * capacity + j]
+            b = contour.node_body[s]
             if b == a:
                 continue
-            if kin_a != 0 and body_kinematic[b] != 0:
+            if kin_a != 0 and bodies.kinematic[b] != 0:
                 continue
             qb = body_q[b]
             # Relative coordinates first (float64 centroid difference), then the small offsets:
             # gaps of 1e-9 m stay resolved at mm distances from the origin.
-            d0 = vec2(qb[0] - qa[0], qb[1] - qa[1]) + node_offset[s] - arm_a
+            d0 = vec2(qb[0] - qa[0], qb[1] - qa[1]) + frames.offset[s] - arm_a
             if wp.static(periodic):
-                d0 = vec2(d0[0] - period * wp.round(d0[0] / period), d0[1])
-            e = node_offset[node_next[s]] - node_offset[s]
+                d0 = vec2(d0[0] - det.period * wp.round(d0[0] / det.period), d0[1])
+            e = frames.offset[contour.node_next[s]] - frames.offset[s]
             len2 = wp.dot(e, e)
             t = -wp.dot(d0, e) / len2
             # A node sitting on a vertex of B (shared vertices of a tessellated grain) must not
@@ -133,15 +206,7 @@ def build(precision: str, periodic: bool):
             # end of B's edge: the first tangential micro-slip would take it off the edge and
             # break the bond for nothing, so bonded partners are projected on the edge's line.
             tol = scalar(PROJECTION_TOLERANCE)
-            floor = -new_contact_limit
-            own_segment = int(-1)
-            for m in range(slots):
-                if slot_partner[base + m] == b:
-                    floor = wp.max(-penetration_limit, wp.min(slot_gap[base + m], scalar(0.0)) - new_contact_limit)
-                    pb = slot_bond[base + m]
-                    if pb >= 0:
-                        if bond_intact[pb] != 0:
-                            own_segment = bond_segment[pb]
+            floor, own_segment = known_partner(history, bonds, base, b, det)
             # An intact bond stays on the segment it was made on: at a vertex where three
             # subgrains meet, B's other edge through the same point is nearer in |gap| as soon
             # as the face is loaded, and the bond would jump there (softer, sheared, weaker).
@@ -157,7 +222,7 @@ def build(precision: str, periodic: bool):
             tang = e / seg_len
             nrm = vec2(tang[1], -tang[0])
             gap = -wp.dot(d0, nrm)
-            if gap > detection:
+            if gap > det.detection:
                 continue
             facing = wp.dot(nrm, nv)
             if facing >= scalar(0.0):
@@ -167,67 +232,36 @@ def build(precision: str, periodic: bool):
             # through a concave corner, or after P slid off the near segment), never a contact.
             if gap < floor:
                 continue
-            score = wp.abs(gap) + tie_eps * seg_len * (scalar(1.0) + facing)
-            # find this partner's slot, or open one
-            slot = int(-1)
-            for k in range(n_found):
-                if c_partner[base + k] == b:
-                    slot = k
+            score = wp.abs(gap) + det.tie_eps * seg_len * (scalar(1.0) + facing)
+            slot, n_found = open_slot(cand, base, b, n_found, score, slots)
             if slot < 0:
-                if n_found < slots:
-                    slot = n_found
-                    n_found = n_found + 1
-                    c_partner[base + slot] = b
-                    c_score[base + slot] = score + scalar(1.0)
-                else:
-                    overflow = overflow + 1
+                overflow = overflow + 1
             if slot >= 0:
-                if score < c_score[base + slot]:
-                    c_score[base + slot] = score
-                    c_segment[base + slot] = s
-                    c_gap[base + slot] = gap
-                    c_normal[base + slot] = nrm
+                if score < cand.score[base + slot]:
+                    cand.score[base + slot] = score
+                    cand.segment[base + slot] = s
+                    cand.gap[base + slot] = gap
+                    cand.normal[base + slot] = nrm
                     # the contact point on B, relative to B's centroid
-                    c_arm_b[base + slot] = node_offset[s] + t * e
+                    cand.arm_b[base + slot] = frames.offset[s] + t * e
                     # the projection's distance along S from its first node (m): a bond's
                     # tangential gap is its change since the bond was made
-                    c_xi[base + slot] = t * seg_len
+                    cand.xi[base + slot] = t * seg_len
         if overflow > 0:
-            wp.atomic_or(status, 0, STATUS_SLOT_OVERFLOW)
-            wp.atomic_max(status, STATUS_NEEDED_SLOTS, n_found + overflow)
-        # carry history over from last step's slots of the same partner
-        for k in range(n_found):
-            c_tangential[base + k] = scalar(0.0)
-            c_lc[base + k] = scalar(0.0)
-            c_bond[base + k] = -1
-            b = c_partner[base + k]
-            for m in range(slots):
-                if slot_partner[base + m] == b:
-                    c_tangential[base + k] = slot_tangential[base + m]
-                    if slot_gap[base + m] < scalar(0.0):
-                        # a loaded contact keeps its contact length (see contact_law.py)
-                        c_lc[base + k] = slot_lc[base + m]
-                    bond = slot_bond[base + m]
-                    if bond >= 0:
-                        if bond_intact[bond] != 0:
-                            c_bond[base + k] = bond
-        # an intact bond whose contact vanished is broken for good
-        for m in range(slots):
-            bond = slot_bond[base + m]
-            if slot_partner[base + m] >= 0 and bond >= 0:
-                if bond_intact[bond] != 0:
-                    kept = int(0)
-                    for k in range(n_found):
-                        if c_bond[base + k] == bond:
-                            kept = 1
-                    if kept == 0:
-                        bond_intact[bond] = 0
-                        ev = wp.atomic_add(event_count, 0, 1)
-                        if ev < event_bond.shape[0]:
-                            event_bond[ev] = bond
-                            event_step[ev] = step_index[0]
-                            event_mode[ev] = BREAK_LOST
-                        else:
-                            wp.atomic_or(status, 0, STATUS_EVENT_OVERFLOW)
+            wp.atomic_or(info.status, 0, int(Status.SLOT_OVERFLOW))
+            wp.atomic_max(info.status, StatusEntry.NEEDED_SLOTS, n_found + overflow)
+        carry_history(cand, history, bonds, base, n_found, slots)
+        break_lost_bonds(cand, history, bonds, log, base, n_found, slots, info.step_index[0], info.status)
 
     return narrowphase
+
+
+def launch(model, state, record: bool = False) -> list:
+    """Find this step's contact candidates of every node (one launch, one thread per node)."""
+    kern = build(model.precision, model.periodic)
+    c = state.contacts
+    inputs = [model.data.contour, model.data.bodies, state.bonds_data(), c.grid_data(), model.data.detection,
+              state.body_q, state.frames_data(), c.slots_data(), c.candidates_data(), state.log_data(),
+              state.info_data()]
+    cmd = wp.launch(kern, dim=model.n_nodes, inputs=inputs, device=model.device, record_cmd=record)
+    return [cmd] if record else []

@@ -10,6 +10,7 @@ Kernels are created with ``module="unique"``: a scene compiles only the variants
 
 from __future__ import annotations
 
+import enum
 import functools
 from dataclasses import dataclass
 
@@ -17,26 +18,47 @@ import warp as wp
 
 PRECISIONS = ("float64", "float32")
 
-# Bits of the device-side status word (status[0]); the host turns them into exceptions.
-STATUS_SLOT_OVERFLOW = 1  # a node touched more partner bodies than it has contact slots
-STATUS_CELL_OVERFLOW = 2  # a broadphase grid cell received more segments than its capacity
-STATUS_NONFINITE = 4  # a body pose or velocity became NaN/inf
-STATUS_RUNAWAY = 8  # a body moved more than the runaway limit in one step
-STATUS_EVENT_OVERFLOW = 16  # more bond-breakage events than the log can hold
-STATUS_DEEP_PENETRATION = 32  # a contact gap below -penetration_limit (tunnelling risk)
 
-# Other entries of the status array.
-STATUS_NEEDED_SLOTS = 1  # max contact slots a node needed
-STATUS_NEEDED_CELL = 2  # max segments a grid cell needed
-STATUS_BAD_BODY = 3  # a body that went non-finite or ran away
-STATUS_BAD_STEP = 4  # the step at which it happened
-STATUS_REBUILDS = 5  # number of grid rebuilds so far
+class Status(enum.IntFlag):
+    """Bits of the device-side status word (``status[StatusEntry.FLAGS]``); the host turns
+    them into exceptions (Simulator.check)."""
+
+    SLOT_OVERFLOW = 1  # a node touched more partner bodies than it has contact slots
+    CELL_OVERFLOW = 2  # a broadphase grid cell received more segments than its capacity
+    NONFINITE = 4  # a body pose or velocity became NaN/inf
+    RUNAWAY = 8  # a body moved more than the runaway limit in one step
+    EVENT_OVERFLOW = 16  # more bond-breakage events than the log can hold
+    DEEP_PENETRATION = 32  # a contact gap below -overlap_limit (tunnelling risk)
+
+
+class StatusEntry(enum.IntEnum):
+    """Entries of the status array (int32, STATUS_SIZE long)."""
+
+    FLAGS = 0  # the Status bits
+    NEEDED_SLOTS = 1  # max contact slots a node needed
+    NEEDED_CELL = 2  # max segments a grid cell needed
+    BAD_BODY = 3  # a body that went non-finite, ran away or overlapped too deep
+    BAD_STEP = 4  # the step at which it happened
+    REBUILDS = 5  # number of grid rebuilds so far
+
+
 STATUS_SIZE = 8
 
-# Bond-breakage modes in the event log.
-BREAK_TENSION = 1
-BREAK_SHEAR = 2
-BREAK_LOST = 3  # the bonded contact disappeared from the narrowphase (moved off its partner)
+
+class BreakMode(enum.IntEnum):
+    """Why a bond broke, as stored in the breakage event log."""
+
+    TENSION = 1
+    SHEAR = 2
+    LOST = 3  # the bonded contact disappeared from the narrowphase (moved off its partner)
+
+
+class WallMode(enum.IntFlag):
+    """Which translational degrees of freedom of a wall are force-driven (a stress servo)."""
+
+    VELOCITY = 0  # both imposed
+    FORCE_X = 1
+    FORCE_Y = 2
 
 
 @dataclass(frozen=True)

@@ -127,7 +127,8 @@ class Scene:
         from gouge_warp.damage import DamageCounter
         from gouge_warp.laws import ContactLaw
         from gouge_warp.model import ContactOptions
-        from gouge_warp.simulator import Simulator, check_initial_overlaps
+        from gouge_warp.detection import check_initial_overlaps
+        from gouge_warp.simulator import Simulator
 
         c = self.config
         self.law = ContactLaw(**c.law_dict())

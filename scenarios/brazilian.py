@@ -174,8 +174,8 @@ class BrazilianScene(Scene):
     def _contact_width(self) -> float:
         """Width (m) of the top platen's contact patch: the spread of the nodes touching it."""
         m = self.model
-        part = self.state.slot_partner.numpy().reshape(m.n_nodes, m.slots)
-        lc = self.state.slot_lc.numpy().reshape(m.n_nodes, m.slots)
+        part = self.state.contacts.slot_partner.numpy().reshape(m.n_nodes, m.slots)
+        lc = self.state.contacts.slot_lc.numpy().reshape(m.n_nodes, m.slots)
         nodes = np.flatnonzero(((part == self.top) & (lc > 0)).any(axis=1))
         if len(nodes) < 2:
             return 0.0

@@ -280,8 +280,8 @@ class ShearScene(Scene):
     def _force_chains(self):
         """Centroid-to-centroid segments of every loaded contact pair with their normal force (N/m)."""
         m = self.model
-        part = self.state.slot_partner.numpy()
-        fn = self.state.slot_fn.numpy()
+        part = self.state.contacts.slot_partner.numpy()
+        fn = self.state.contacts.slot_fn.numpy()
         a = np.repeat(m.node_body_np, m.slots)
         sel = (part >= 0) & (fn > 0)
         pa, pb, f = a[sel], part[sel], fn[sel]

@@ -31,9 +31,9 @@ def kinetic_energy(model, state):
 def elastic_energy(model, state):
     """Energy stored in the contact springs (J/m), from the last step's slot forces."""
     c = model.law.kernel_constants()
-    lc = state.slot_lc.numpy()
+    lc = state.contacts.slot_lc.numpy()
     on = lc > 0
-    fn, ft = state.slot_fn.numpy()[on], state.slot_ft.numpy()[on]
+    fn, ft = state.contacts.slot_fn.numpy()[on], state.contacts.slot_ft.numpy()[on]
     lc = lc[on]
     return float((0.5 * fn**2 / (c["k_n"] * lc)).sum() + (0.5 * ft**2 / (c["k_t"] * lc)).sum())
 

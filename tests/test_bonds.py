@@ -5,7 +5,7 @@ import pytest
 from scenes import rect
 
 from gouge_warp.damage import DamageCounter
-from gouge_warp.kernels.types import BREAK_SHEAR, BREAK_TENSION
+from gouge_warp.kernels.types import BreakMode
 from gouge_warp.laws import ContactLaw
 from gouge_warp.model import ModelBuilder
 from gouge_warp.simulator import Simulator
@@ -29,9 +29,9 @@ def bonded_pair(device, velocity_b, k_bond=KN, gamma=0.0, t_bond=T_BOND, c_bond=
 def interface_forces(model, state, i=0, j=1):
     """Normal (compression +) and |tangential| force between bodies i and j, N/m."""
     nb = np.repeat(model.node_body_np, model.slots)
-    part = state.slot_partner.numpy()
+    part = state.contacts.slot_partner.numpy()
     sel = ((nb == i) & (part == j)) | ((nb == j) & (part == i))
-    return state.slot_fn.numpy()[sel].sum(), abs(state.slot_ft.numpy()[sel].sum())
+    return state.contacts.slot_fn.numpy()[sel].sum(), abs(state.contacts.slot_ft.numpy()[sel].sum())
 
 
 def run_until_break(model, sim, state, control, max_steps=20000):
@@ -57,7 +57,7 @@ def test_tensile_break_at_t_bond_times_length(device):
     peak = -min(f for f, _ in history)
     assert peak == pytest.approx(T_BOND * A, rel=2e-3)
     ev = state.breakage_events()
-    assert len(ev["bond"]) == 4 and np.all(ev["mode"] == BREAK_TENSION)
+    assert len(ev["bond"]) == 4 and np.all(ev["mode"] == BreakMode.TENSION)
 
 
 def test_shear_break_at_cohesion_plus_friction(device):
@@ -72,7 +72,7 @@ def test_shear_break_at_cohesion_plus_friction(device):
     n_after, t_after = interface_forces(model, state)
     assert t_after == pytest.approx(MU * n_after, rel=1e-6)
     ev = state.breakage_events()
-    assert np.all(ev["mode"] == BREAK_SHEAR)
+    assert np.all(ev["mode"] == BreakMode.SHEAR)
 
 
 def test_no_break_under_compression_alone(device):
@@ -103,7 +103,7 @@ def test_broken_bond_never_heals(device):
         forces.append(interface_forces(model, state)[0])
     assert max(forces) > 0.5 * T_BOND * A  # they did touch again
     assert min(forces) >= 0.0  # and never pulled
-    assert (state.slot_bond.numpy() < 0).all()
+    assert (state.contacts.slot_bond.numpy() < 0).all()
     assert not state.bond_intact.numpy().any()
 
 

@@ -191,8 +191,8 @@ def test_column_at_rest_under_gravity(device):
     sim.run(state, control, 6000)
     q = state.body_q.numpy()
     weight = model.body_mass_np[0] * g
-    fn = state.slot_fn.numpy().reshape(model.n_nodes, model.slots)
-    partner = state.slot_partner.numpy().reshape(model.n_nodes, model.slots)
+    fn = state.contacts.slot_fn.numpy().reshape(model.n_nodes, model.slots)
+    partner = state.contacts.slot_partner.numpy().reshape(model.n_nodes, model.slots)
     nb = model.node_body_np
     wall = n
     for i in range(n):

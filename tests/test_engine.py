@@ -70,7 +70,7 @@ def test_momentum_conserved_in_dense_packing(device):
     most = 0
     for _ in range(20):
         sim.run(state, control, 300)
-        most = max(most, int((state.slot_lc.numpy() > 0).sum()))
+        most = max(most, int((state.contacts.slot_lc.numpy() > 0).sum()))
     assert most > 50  # there were many contacts
     assert np.abs(momentum(model, state) - p0).max() < 1e-12 * scale
 
@@ -122,12 +122,12 @@ def test_tangential_history_survives_segment_change(device):
     for _ in range(60):
         sim.run(state, control, 20)
         steps += 20
-        part = state.slot_partner.numpy()[slots]
+        part = state.contacts.slot_partner.numpy()[slots]
         k = int(np.flatnonzero(part == 1)[0])
-        seg = int(state.c_segment.numpy()[slots][k])
+        seg = int(state.contacts.candidate_segment.numpy()[slots][k])
         changes += seg0 is not None and seg != seg0
         seg0 = seg
-        dt_gap = state.slot_tangential.numpy()[slots][k]
+        dt_gap = state.contacts.slot_tangential.numpy()[slots][k]
         vx = state.body_qd.numpy()[0, 0]
         # (the wall top runs right to left, so the gap is negative along its tangent)
         assert abs(dt_gap) == pytest.approx(0.5 * (v + vx) * steps * sim.dt, rel=1e-3)
@@ -159,7 +159,7 @@ def _far_overlap(device, precision, x0):
     b.add_body(rect(x0, x0, A, A))
     b.add_body(rect(x0, x0 + A - 1e-9, A, A))
     model = b.finalize(ContactLaw(k_n=1e15, k_t=1e15), device=device, precision=precision)
-    from gouge_warp.simulator import detect_contacts
+    from gouge_warp.detection import detect_contacts
 
     cand = detect_contacts(model)
     gaps = cand["gap"][cand["partner"] >= 0]

@@ -16,9 +16,9 @@ from gouge_warp.model import ModelBuilder
 
 def _free_pairs(model, state):
     """Pairs in free contact, straight from the slot arrays."""
-    part = state.slot_partner.numpy()
+    part = state.contacts.slot_partner.numpy()
     node_body = np.repeat(model.node_body_np, model.slots)
-    on = (part >= 0) & (state.slot_bond.numpy() < 0) & ((state.slot_fn.numpy() != 0) | (state.slot_ft.numpy() != 0))
+    on = (part >= 0) & (state.contacts.slot_bond.numpy() < 0) & ((state.contacts.slot_fn.numpy() != 0) | (state.contacts.slot_ft.numpy() != 0))
     return {(min(a, b), max(a, b)) for a, b in zip(node_body[on], part[on])}
 
 

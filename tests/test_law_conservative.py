@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from scenes import rect
 
-from gouge_warp.kernels.types import BREAK_SHEAR, BREAK_TENSION
+from gouge_warp.kernels.types import BreakMode
 from gouge_warp.laws import ContactLaw
 from gouge_warp.model import ModelBuilder
 from gouge_warp.simulator import Simulator
@@ -45,15 +45,15 @@ def triple_junction(device, velocity_a, t_bond=T_BOND, c_bond=C_BOND):
 def interface_forces(model, state, i, j):
     """Normal (compression +) and tangential force between bodies i and j, N/m."""
     nb = np.repeat(model.node_body_np, model.slots)
-    part = state.slot_partner.numpy()
+    part = state.contacts.slot_partner.numpy()
     sel = ((nb == i) & (part == j)) | ((nb == j) & (part == i))
-    return state.slot_fn.numpy()[sel].sum(), state.slot_ft.numpy()[sel].sum()
+    return state.contacts.slot_fn.numpy()[sel].sum(), state.contacts.slot_ft.numpy()[sel].sum()
 
 
 def bonds_off_their_segment(model, state) -> int:
     """Intact bonds whose contact this step lies on another segment than the one it was made on."""
-    bond = state.c_bond.numpy()
-    seg = state.c_segment.numpy()
+    bond = state.contacts.candidate_bond.numpy()
+    seg = state.contacts.candidate_segment.numpy()
     live = bond >= 0
     return int((seg[live] != model.bond_segment_np[bond[live]]).sum())
 
@@ -90,7 +90,7 @@ def test_junction_breaks_in_tension_at_t_bond_times_its_face(device):
         raise AssertionError("the A-B bonds never broke")
     ev = state.breakage_events()
     mode = dict(zip(ev["bond"].tolist(), ev["mode"].tolist()))
-    assert all(mode[int(k)] == BREAK_TENSION for k in ab if int(k) in mode)
+    assert all(mode[int(k)] == BreakMode.TENSION for k in ab if int(k) in mode)
     assert off == 0
     assert peak == pytest.approx(T_BOND * A, rel=2e-3)
 
@@ -111,7 +111,7 @@ def test_junction_breaks_in_shear_at_c_bond_times_its_face(device):
     assert n_force > 0.1 * C_BOND * A
     assert abs(t_force) == pytest.approx(C_BOND * A + MU * n_force, rel=2e-3)
     ev = state.breakage_events()
-    assert {int(m) for b, m in zip(ev["bond"], ev["mode"]) if b in ab} == {BREAK_SHEAR}
+    assert {int(m) for b, m in zip(ev["bond"], ev["mode"]) if b in ab} == {BreakMode.SHEAR}
 
 
 def test_bond_contact_length_is_its_face_at_the_start(device):
@@ -137,7 +137,7 @@ def test_free_contact_never_pulls_a_separating_pair(device):
     pulls = []
     for _ in range(50):
         sim.step(state, control)
-        pulls.append(state.slot_fn.numpy().min())
+        pulls.append(state.contacts.slot_fn.numpy().min())
     assert min(pulls) >= 0.0
 
 
@@ -156,7 +156,7 @@ def test_sticking_contact_with_its_damper_stays_within_coulomb(device):
     worst = 0.0
     for _ in range(20):
         sim.step(state, control)
-        fn, ft = state.slot_fn.numpy(), state.slot_ft.numpy()
+        fn, ft = state.contacts.slot_fn.numpy(), state.contacts.slot_ft.numpy()
         on = fn > 0
         worst = max(worst, float((np.abs(ft[on]) / (MU * fn[on])).max()))
     assert worst <= 1.0 + 1e-12

@@ -27,7 +27,8 @@ from gouge_warp.io.checkpoint import checkpoint_path, latest_checkpoint, load_ch
 from gouge_warp.laws import ContactLaw
 from gouge_warp.model import ContactOptions, ModelBuilder
 from gouge_warp.scenarios.base import Scene
-from gouge_warp.simulator import Simulator, check_initial_overlaps
+from gouge_warp.detection import check_initial_overlaps
+from gouge_warp.simulator import Simulator
 
 A = 20e-6
 KN = 1e15
@@ -353,8 +354,8 @@ def _seam_run(device, drift, steps=4000, n=5):
         x = state.body_q.numpy()[:, 0].copy()
         wraps += (x - x_prev) < -0.5 * period
         x_prev = x
-        part = state.slot_partner.numpy()
-        on = np.flatnonzero(state.slot_lc.numpy() > 0)
+        part = state.contacts.slot_partner.numpy()
+        on = np.flatnonzero(state.contacts.slot_lc.numpy() > 0)
         across = np.abs(x[node_body[on]] - x[part[on]]) > 0.5 * period
         seam_pairs |= set(zip(node_body[on][across].tolist(), part[on][across].tolist()))
     q, qd = state.body_q.numpy().copy(), state.body_qd.numpy().copy()
@@ -416,7 +417,7 @@ def test_loaded_corner_keeps_its_force_when_the_neighbour_node_leaves_detection(
     q[1, 2] += dth
     state.body_q.assign(q)
     state.body_qd.zero_()
-    from gouge_warp.simulator import update_node_frames
+    from gouge_warp.kernels.integrate import update_node_frames
 
     update_node_frames(model, state)
     sim.step(state, control)

@@ -33,13 +33,13 @@ import h5py
 import numpy as np
 
 from .. import __version__
+from ..model import TABLES
 from ..state import HISTORY_FIELDS
 from .atomic import atomic_path
 
 FORMAT = "gouge-warp-checkpoint"
 FORMAT_VERSION = 1
 CHECKPOINT_DIR = "checkpoints"
-CONTROL_FIELDS = ("wall_velocity", "wall_mode", "wall_force", "wall_mass", "wall_damping", "wall_follow_time")
 _NAME = re.compile(r"^ckpt_(\d+)\.h5$")
 _BIT_GENERATORS = ("PCG64", "PCG64DXSM", "Philox", "SFC64", "MT19937")
 _log = logging.getLogger("gouge_warp.io.checkpoint")
@@ -66,17 +66,20 @@ def _digest(*arrays) -> str:
 
 
 def model_fingerprint(model) -> dict:
-    """Counts and hashes that identify a model: a checkpoint only fits the model it came from."""
+    """Counts and hashes that identify a model: a checkpoint only fits the model it came from.
+
+    The hashes run over the Model's tables marked "geometry" and "bonds" (model.TABLES, in
+    their declared order: checkpoints store these hashes)."""
+    def tables(group):
+        return [model.table(t.name) for t in TABLES if t.fingerprint == group]
+
     return dict(
         n_bodies=int(model.n_bodies), n_dynamic=int(model.n_dynamic), n_nodes=int(model.n_nodes),
         n_bonds=int(model.n_bonds), slots=int(model.slots), n_cells=int(model.n_cells),
         cell_capacity=int(model.cell_capacity), precision=str(model.precision), periodic=bool(model.periodic),
         period=float(model.period) if model.periodic else 0.0,
-        geometry_sha256=_digest(model.node_local_np, model.body_node_start_np, model.node_body_np,
-                                model.body_kinematic_np, model.body_grain_np, model.q0_np, model.body_mass_np,
-                                model.body_inertia_np),
-        bonds_sha256=_digest(model.bond_node_np, model.bond_partner_np, model.bond_gap0_np, model.bond_segment_np,
-                             model.bond_lc_np, model.bond_xi0_np),
+        geometry_sha256=_digest(*tables("geometry")),
+        bonds_sha256=_digest(*tables("bonds")),
         law_sha256=hashlib.sha256(json.dumps(model.law.kernel_constants(), sort_keys=True).encode()).hexdigest(),
     )
 
@@ -127,12 +130,8 @@ def generator_from_state(state: Mapping) -> np.random.Generator:
 
 # -- writing ---------------------------------------------------------------------------------------
 def _packing(model) -> dict[str, np.ndarray]:
-    return dict(
-        node_local=model.node_local_np, body_node_start=model.body_node_start_np,
-        body_kinematic=model.body_kinematic_np, body_grain=model.body_grain_np, q0=model.q0_np,
-        qd0=model.qd0_np, body_mass=model.body_mass_np, body_inertia=model.body_inertia_np,
-        bond_node=model.bond_node_np, bond_partner=model.bond_partner_np, bond_gap0=model.bond_gap0_np,
-    )
+    """The model tables a checkpoint carries for reference (model.TABLES marked packing)."""
+    return {t.packing: model.table(t.name) for t in TABLES if t.packing}
 
 
 _HASHED_ATTRS = ("format", "format_version", "step", "time", "dt", "extra_json", "fingerprint_json")
@@ -161,7 +160,7 @@ def save_checkpoint(path: str | Path, model, state, control, extra: Mapping | No
         raise ValueError(f"dt must be a positive time step in s, got {dt!r}")
     arrays = state.arrays()
     datasets = {f"state/{k}": v for k, v in arrays.items()}
-    datasets |= {f"control/{k}": np.array(getattr(control, k + "_np")) for k in CONTROL_FIELDS}
+    datasets |= {f"control/{k}": v for k, v in control.host_arrays().items()}
     datasets |= {f"packing/{k}": np.asarray(v) for k, v in _packing(model).items()}
     attrs = dict(format=FORMAT, format_version=FORMAT_VERSION, step=int(arrays["step_index"][0]),
                  time=float(arrays["sim_time"][0]), dt=float(dt), extra_json=to_json(extra or {}),
@@ -254,14 +253,10 @@ def restore(model, state, control, ckpt: Mapping) -> dict:
     if missing:
         raise CheckpointError(f"checkpoint lacks state fields {missing}")
     state.load_arrays(ckpt["state"])
-    for name in CONTROL_FIELDS:
-        dst = getattr(control, name + "_np")
-        src = np.asarray(ckpt["control"][name])
-        if src.shape != dst.shape:
-            raise CheckpointMismatchError(f"checkpoint control field {name!r} has shape {src.shape}, "
-                                          f"the model needs {dst.shape}")
-        dst[...] = src
-    control.push()
+    try:
+        control.load_host_arrays(ckpt["control"])
+    except ValueError as e:
+        raise CheckpointMismatchError(str(e)) from None
     return dict(ckpt["extra"])
 
 

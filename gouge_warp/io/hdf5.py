@@ -24,9 +24,11 @@ import h5py
 import numpy as np
 
 from .. import __version__, fields
+from ..kernels.types import BreakMode
+from ..model import TABLES
 
 H5MD_VERSION = (1, 1)
-BREAK_MODES = {1: "tension", 2: "shear", 3: "lost"}
+BREAK_MODES = {int(m): m.name.lower() for m in BreakMode}  # {1: "tension", 2: "shear", 3: "lost"}
 
 
 def _json_default(o):
@@ -186,22 +188,10 @@ class RunFile:
             ds = g.create_dataset(name, data=np.asarray(data))
             ds.attrs["unit"], ds.attrs["description"] = unit, doc
 
-        put("body_kinematic", model.body_kinematic_np, "1", "1 for walls, 0 for free bodies")
-        put("body_grain", model.body_grain_np, "1", "grain of each body (-1: walls and loose bodies)")
-        put("body_mass", model.body_mass_np, "kg/m", "mass per metre of depth")
-        put("body_area", model.body_area_np, "m^2", "polygon area")
-        put("body_inertia", model.body_inertia_np, "kg m", "polar moment of inertia per metre of depth")
-        put("body_position0", model.q0_np, "m, m, rad", "initial centroid and angle")
-        put("body_node_start", model.body_node_start_np, "1", "nodes of body k: [start[k], start[k+1])")
-        put("node_local", model.node_local_np, "m", "contour nodes in the body frame (angle 0)")
+        for t in TABLES:  # the model's declared tables that run.h5 carries
+            if t.h5:
+                put(t.h5, model.table(t.name), t.unit, t.doc)
         g.create_dataset("body_names", data=np.array(model.body_names, dtype=h5py.string_dtype()))
-        put("bond_node", model.bond_node_np, "1", "node carrying each bond")
-        put("bond_body_a", model.bond_body_a_np, "1", "body of the bond's node")
-        put("bond_body_b", model.bond_body_b_np, "1", "partner body of the bond")
-        put("bond_gap0", model.bond_gap0_np, "m", "reference gap of each bond")
-        put("bond_segment", model.bond_segment_np, "1", "partner segment (its first node) each bond was made on")
-        put("bond_lc", model.bond_lc_np, "m", "contact length of each bond, fixed when it was made")
-        put("bond_xi0", model.bond_xi0_np, "m", "initial position of each bond's projection along its segment")
         q0 = model.q0_np[model.bond_body_a_np]
         put("bond_position0", q0[:, :2] + model.node_local_np[model.bond_node_np], "m",
             "initial world position of each bond's node")

@@ -1,0 +1,98 @@
+"""Contacts: the broadphase grid, the committed contact history (slots) and this step's
+candidates, on the model's device.
+
+Owned by a State (``state.contacts``): the grid and the slots are part of what a step reads,
+so checkpoints hold them; the candidates are rewritten by every narrowphase before anything
+reads them, so they are not. Contact history is keyed per node: ``slots`` entries of node i
+are ``[i * slots, (i + 1) * slots)``, one per partner body (see kernels/narrowphase.py).
+
+- ``slot_*``: the history the law committed at the end of the last step;
+- ``candidate_*``: what the narrowphase found this step (and carried over from the slots);
+- ``cell_*``, ``build_q``, ``rebuild_flag``: the uniform grid of segments and its skin state.
+"""
+
+from __future__ import annotations
+
+from .declared import Field, allocate, host_arrays, load_host_arrays
+from .kernels.broadphase import grid_struct
+from .kernels.data import fill, structs_for
+from .kernels.narrowphase import candidates_struct
+
+FIELDS = (
+    # the grid (rebuilt rarely: its lists are history)
+    Field("build_q", "vec3", "n_bodies", "m, m, rad", "body poses at the last grid build", init="model:body_q0"),
+    Field("cell_count", "int32", "n_cells", "1", "segments listed per cell (counts past the capacity)"),
+    Field("cell_items", "int32", "n_cell_items", "1", "segment ids, cell_capacity per cell"),
+    Field("rebuild_flag", "int32", "one", "1", "1: rebuild the grid in this step (a fresh state builds it)", init=1),
+    # committed history
+    Field("slot_partner", "int32", "n_slots", "1", "partner body of each slot, -1 empty (bonds pre-filled)",
+          init="model:slot_partner0"),
+    Field("slot_tangential", "scalar", "n_slots", "m", "elastic tangential gap of a free contact"),
+    Field("slot_bond", "int32", "n_slots", "1", "intact bond of the slot, -1 none", init="model:slot_bond0"),
+    Field("slot_fn", "scalar", "n_slots", "N/m", "last normal force, compression positive"),
+    Field("slot_ft", "scalar", "n_slots", "N/m", "last tangential force"),
+    Field("slot_lc", "scalar", "n_slots", "m", "last contact length (0: the slot carried no force)"),
+    Field("slot_gap", "scalar", "n_slots", "m", "last gap (a deep jump from it is a far side, not a contact)"),
+    # this step's candidates (scratch)
+    Field("candidate_partner", "int32", "n_slots", "1", "partner body found this step, -1 none", init=-1,
+          checkpoint=False),
+    Field("candidate_segment", "int32", "n_slots", "1", "partner segment (its first node)", checkpoint=False),
+    Field("candidate_gap", "scalar", "n_slots", "m", "signed gap, negative for overlap", checkpoint=False),
+    Field("candidate_normal", "vec2", "n_slots", "1", "the segment's outward normal", checkpoint=False),
+    Field("candidate_arm_b", "vec2", "n_slots", "m", "projection point relative to the partner's centroid",
+          checkpoint=False),
+    Field("candidate_xi", "scalar", "n_slots", "m", "projection's distance along the segment", checkpoint=False),
+    Field("candidate_tangential", "scalar", "n_slots", "m", "tangential gap carried from the slot",
+          checkpoint=False),
+    Field("candidate_lc", "scalar", "n_slots", "m", "contact length carried by a loaded contact, else 0",
+          checkpoint=False),
+    Field("candidate_bond", "int32", "n_slots", "1", "intact bond carried from the slot, -1 none", init=-1,
+          checkpoint=False),
+    Field("candidate_score", "scalar", "n_slots", "m", "|gap| plus the facing tie-break", checkpoint=False),
+)
+
+
+class Contacts:
+    """The grid, slots and candidates of one State (see the module docstring and FIELDS)."""
+
+    FIELDS = FIELDS
+
+    def __init__(self, model):
+        self.model = model
+        allocate(self, FIELDS, model)
+        self._data: dict = {}
+
+    # -- the structs the kernels take (built once: they only reference these arrays) ----------
+    def grid_data(self):
+        if "grid" not in self._data:
+            m = self.model
+            s = m.types.scalar
+            self._data["grid"] = fill(
+                grid_struct(m.precision)(), origin=m.types.vec2(*m.grid_origin), inv_cell=s(1.0 / m.cell_size),
+                nx=m.nx, ny=m.ny, n_cells=m.n_cells, capacity=m.cell_capacity, inflate=s(m.inflate),
+                half_skin=s(0.5 * m.skin), period=s(m.period), cell_count=self.cell_count,
+                cell_items=self.cell_items, build_q=self.build_q, rebuild_flag=self.rebuild_flag)
+        return self._data["grid"]
+
+    def slots_data(self):
+        if "slots" not in self._data:
+            self._data["slots"] = fill(
+                structs_for(self.model.precision).Slots(), partner=self.slot_partner, tangential=self.slot_tangential,
+                bond=self.slot_bond, fn=self.slot_fn, ft=self.slot_ft, lc=self.slot_lc, gap=self.slot_gap)
+        return self._data["slots"]
+
+    def candidates_data(self):
+        if "candidates" not in self._data:
+            self._data["candidates"] = fill(
+                candidates_struct(self.model.precision)(), partner=self.candidate_partner,
+                segment=self.candidate_segment, gap=self.candidate_gap, normal=self.candidate_normal,
+                arm_b=self.candidate_arm_b, xi=self.candidate_xi, tangential=self.candidate_tangential,
+                lc=self.candidate_lc, bond=self.candidate_bond, score=self.candidate_score)
+        return self._data["candidates"]
+
+    # -- checkpoints --------------------------------------------------------------------------
+    def arrays(self):
+        return host_arrays(self, FIELDS)
+
+    def load_arrays(self, arrays) -> None:
+        load_host_arrays(self, FIELDS, arrays)
