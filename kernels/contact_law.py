@@ -61,28 +61,30 @@ def build(precision: str, bonded: bool):
     LawConstants = law_struct(precision)
     scalar, vec2, vec3 = T.scalar, T.vec2, T.vec3
 
+    # (The hot helpers take arrays, not structs: a wp.func receives its arguments by value, and
+    # a struct of ten arrays copied for every slot cost the law a fifth of its time on the CPU.)
     @wp.func
-    def sees(cand: Candidates, node: int, slots: int, b: int):
+    def sees(cand_partner: wp.array(dtype=wp.int32), node: int, slots: int, b: int):
         """1 when ``node`` has body b among this step's contact candidates (within detection)."""
         found = int(0)
         for k in range(slots):
-            if cand.partner[node * slots + k] == b:
+            if cand_partner[node * slots + k] == b:
                 found = 1
         return found
 
     @wp.func
-    def free_contact_length(cand: Candidates, sl: int, node_prev: int, node_next: int, len_prev: scalar,
-                            len_next: scalar, slots: int, b: int):
+    def free_contact_length(carried_lc: scalar, cand_partner: wp.array(dtype=wp.int32), node_prev: int,
+                            node_next: int, len_prev: scalar, len_next: scalar, slots: int, b: int):
         """Contact length of a free contact, m: the halves of P's segments that face the partner
         (a neighbour node that sees the same partner marks its segment as facing; none or both:
         both halves, a corner poking into a face). That rule depends on other nodes, so it is
         applied only while the contact carries no force: a loaded contact keeps the length it
-        had (carried in cand.lc), and its elastic force stays the gradient of k lc g^2 / 2 for
-        its whole life."""
-        lc_free = cand.lc[sl]
+        had (carried_lc), and its elastic force stays the gradient of k lc g^2 / 2 for its
+        whole life."""
+        lc_free = carried_lc
         if lc_free <= scalar(0.0):
-            f_prev = sees(cand, node_prev, slots, b)
-            f_next = sees(cand, node_next, slots, b)
+            f_prev = sees(cand_partner, node_prev, slots, b)
+            f_next = sees(cand_partner, node_next, slots, b)
             lc_free = scalar(0.5) * (len_prev + len_next)
             if f_prev + f_next == 1:
                 lc_free = scalar(0.5) * (scalar(f_prev) * len_prev + scalar(f_next) * len_next)
@@ -134,16 +136,6 @@ def build(precision: str, bonded: bool):
         return fn, ft
 
     @wp.func
-    def clear_slot(history: S.Slots, sl: int):
-        zero = scalar(0.0)
-        history.bond[sl] = -1
-        history.tangential[sl] = zero
-        history.fn[sl] = zero
-        history.ft[sl] = zero
-        history.lc[sl] = zero
-        history.gap[sl] = zero
-
-    @wp.func
     def scatter_pair_force(body_f: wp.array(dtype=vec3), a: int, b: int, force: vec2, arm_a: vec2, arm_b: vec2):
         """The force on A at arm_a and the opposite one on B at arm_b (both from the common
         contact point), with their torques."""
@@ -178,10 +170,15 @@ def build(precision: str, bonded: bool):
             sl = i * slots + k
             b = cand.partner[sl]
             history.partner[sl] = b
-            if b < 0:
-                clear_slot(history, sl)
+            if b < 0:  # an empty slot
+                history.bond[sl] = -1
+                history.tangential[sl] = zero
+                history.fn[sl] = zero
+                history.ft[sl] = zero
+                history.lc[sl] = zero
+                history.gap[sl] = zero
                 continue
-            lc_free = free_contact_length(cand, sl, ip, inx, len_prev, len_next, slots, b)
+            lc_free = free_contact_length(cand.lc[sl], cand.partner, ip, inx, len_prev, len_next, slots, b)
             lc = lc_free
             gap = cand.gap[sl]
             n = cand.normal[sl]

@@ -87,36 +87,42 @@ def build(precision: str, periodic: bool):
         iy = clamp_cell(int(wp.floor(p[1] * grid.inv_cell)), grid.ny)
         return iy * grid.nx + ix
 
+    # (The helpers called per cell item take arrays, not structs: a wp.func receives its
+    # arguments by value, and struct copies per candidate segment slowed the CPU path.)
     @wp.func
-    def known_partner(history: S.Slots, bonds: S.Bonds, base: int, b: int, det: Detection):
+    def known_partner(slot_partner: wp.array(dtype=wp.int32), slot_gap: wp.array(dtype=scalar),
+                      slot_bond: wp.array(dtype=wp.int32), bond_intact: wp.array(dtype=wp.int32),
+                      bond_segment: wp.array(dtype=wp.int32), base: int, b: int, slots: int,
+                      new_contact_limit: scalar, penetration_limit: scalar):
         """What last step's history says about partner b: the deepest gap a candidate may have
         (a known contact may deepen slowly, a new one must start shallow), and the segment of
         an intact bond with b (-1: none)."""
-        floor = -det.new_contact_limit
+        floor = -new_contact_limit
         own_segment = int(-1)
-        for m in range(det.slots):
-            if history.partner[base + m] == b:
-                floor = wp.max(-det.penetration_limit, wp.min(history.gap[base + m], scalar(0.0)) - det.new_contact_limit)
-                pb = history.bond[base + m]
+        for m in range(slots):
+            if slot_partner[base + m] == b:
+                floor = wp.max(-penetration_limit, wp.min(slot_gap[base + m], scalar(0.0)) - new_contact_limit)
+                pb = slot_bond[base + m]
                 if pb >= 0:
-                    if bonds.intact[pb] != 0:
-                        own_segment = bonds.segment[pb]
+                    if bond_intact[pb] != 0:
+                        own_segment = bond_segment[pb]
         return floor, own_segment
 
     @wp.func
-    def open_slot(cand: Candidates, base: int, b: int, n_found: int, score: scalar, slots: int):
+    def open_slot(cand_partner: wp.array(dtype=wp.int32), cand_score: wp.array(dtype=scalar), base: int, b: int,
+                  n_found: int, score: scalar, slots: int):
         """This partner's candidate slot (opened if new, with a score any segment beats), or -1
         when the node's slots are full; returns (slot, n_found)."""
         slot = int(-1)
         for k in range(n_found):
-            if cand.partner[base + k] == b:
+            if cand_partner[base + k] == b:
                 slot = k
         if slot < 0:
             if n_found < slots:
                 slot = n_found
                 n_found = n_found + 1
-                cand.partner[base + slot] = b
-                cand.score[base + slot] = score + scalar(1.0)
+                cand_partner[base + slot] = b
+                cand_score[base + slot] = score + scalar(1.0)
         return slot, n_found
 
     @wp.func
@@ -206,7 +212,9 @@ def build(precision: str, periodic: bool):
             # end of B's edge: the first tangential micro-slip would take it off the edge and
             # break the bond for nothing, so bonded partners are projected on the edge's line.
             tol = scalar(PROJECTION_TOLERANCE)
-            floor, own_segment = known_partner(history, bonds, base, b, det)
+            floor, own_segment = known_partner(history.partner, history.gap, history.bond, bonds.intact,
+                                               bonds.segment, base, b, slots, det.new_contact_limit,
+                                               det.penetration_limit)
             # An intact bond stays on the segment it was made on: at a vertex where three
             # subgrains meet, B's other edge through the same point is nearer in |gap| as soon
             # as the face is loaded, and the bond would jump there (softer, sheared, weaker).
@@ -233,7 +241,7 @@ def build(precision: str, periodic: bool):
             if gap < floor:
                 continue
             score = wp.abs(gap) + det.tie_eps * seg_len * (scalar(1.0) + facing)
-            slot, n_found = open_slot(cand, base, b, n_found, score, slots)
+            slot, n_found = open_slot(cand.partner, cand.score, base, b, n_found, score, slots)
             if slot < 0:
                 overflow = overflow + 1
             if slot >= 0:
