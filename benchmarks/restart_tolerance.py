@@ -48,7 +48,7 @@ def main(argv=None) -> int:
     p.add_argument("--no-save", action="store_true")
     args = p.parse_args(argv)
 
-    from gouge_warp.scenarios.base import resume_run
+    from gouge_warp.scenarios.runner import resume_run, run_scene
     from gouge_warp.scenarios.brazilian import BrazilianScene
     from gouge_warp.device import device_description, resolve_device
 
@@ -57,19 +57,20 @@ def main(argv=None) -> int:
         tmp = Path(tmp)
         summaries = {}
         for name in ("A", "B"):
-            summaries[name] = BrazilianScene(BrazilianScene.configure("quick", None, cfg)).run(tmp / name, progress=False)
+            summaries[name] = run_scene(BrazilianScene(BrazilianScene.configure("quick", None, cfg)), tmp / name,
+                                        progress=False)
 
         class Crash(BrazilianScene):
             calls = 0
 
-            def record(self):
+            def measure(self):
                 Crash.calls += 1
                 if Crash.calls == args.cut + 1:
                     raise KeyboardInterrupt("simulated crash")
-                return super().record()
+                return super().measure()
 
         try:
-            Crash(Crash.configure("quick", None, cfg | {"checkpoint_every_s": 1e-9})).run(tmp / "C", progress=False)
+            run_scene(Crash(Crash.configure("quick", None, cfg | {"checkpoint_every_s": 1e-9})), tmp / "C", progress=False)
         except KeyboardInterrupt:
             pass
         resume_run(tmp / "C", progress=False)

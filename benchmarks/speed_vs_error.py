@@ -28,6 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import RESULTS, append_records, base_record  # noqa: E402
 
 from gouge_warp.device import device_description, resolve_device  # noqa: E402
+from gouge_warp.scenarios.runner import run_scene  # noqa: E402
 from gouge_warp.scenarios.shear import ShearScene  # noqa: E402
 
 
@@ -90,7 +91,7 @@ def run_case(cls, preset: str, device: str, over: dict, out: Path) -> tuple[dict
     cfg = cls.configure(preset, None, resolve_overrides(cls, preset, device, over))
     if not (out / "summary.json").exists():
         t0 = time.perf_counter()
-        cls(cfg).run(out, progress=False)
+        run_scene(cls(cfg), out, progress=False)
         print(f"  {out.name}: {time.perf_counter() - t0:.1f} s", flush=True)
     return json.loads((out / "summary.json").read_text()), out
 

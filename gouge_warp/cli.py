@@ -15,12 +15,9 @@ from pathlib import Path
 
 
 def scene_class(name: str):
-    from gouge_warp.scenarios import registry
+    from gouge_warp.scenarios import scene_class as registered
 
-    scenes = registry()
-    if name not in scenes:
-        raise ValueError(f"unknown scene {name!r} (choose from {', '.join(sorted(scenes))})")
-    return scenes[name]
+    return registered(name)
 
 
 def _add_scene_options(p: argparse.ArgumentParser) -> None:
@@ -54,17 +51,18 @@ def cmd_run(args) -> int:
     out = Path(args.out)
     if (out / "summary.json").exists() and not args.overwrite:
         raise ValueError(f"{out} already holds a finished run (summary.json); use --overwrite or another --out")
+    from gouge_warp.scenarios.runner import run_scene
+
     cfg = _configure(cls, args)
-    summary = cls(cfg).run(out, progress=False if args.quiet else None)
+    summary = run_scene(cls(cfg), out, progress=False if args.quiet else None)
     print(json.dumps({k: v for k, v in summary.items() if not isinstance(v, dict)}, indent=1, default=str))
     print(f"run folder: {out}")
     return 0
 
 
 def cmd_resume(args) -> int:
-    from gouge_warp.scenarios.base import resume_run
-
     from gouge_warp.config import parse_set
+    from gouge_warp.scenarios.runner import resume_run
 
     return resume_run(Path(args.run_dir), progress=False if args.quiet else None, overrides=parse_set(args.sets))
 

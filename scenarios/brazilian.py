@@ -21,9 +21,10 @@ import numpy as np
 
 from gouge_warp.analysis import young_modulus_hondros
 from gouge_warp.config import Param
-from gouge_warp.model import ModelBuilder
 
-from .base import Scene, SeriesWriter
+from .base import Observable, Phase, Scene
+from .building import add_sample_bodies, box
+from .run_folder import SeriesWriter
 
 
 class BrazilianScene(Scene):
@@ -49,34 +50,61 @@ class BrazilianScene(Scene):
         "tiny": dict(disc_diameter=100e-6, subgrain_size=10e-6),
     }
     default_preset = "quick"
+    # The platens load the disc through its pole vertices: after failure one subgrain corner
+    # can carry the whole platen force, with overlaps near 30 % of a subgrain.
+    overlap_fraction = 0.4
     persist = ("gap0", "pole_top", "pole_bottom", "diameter0", "peak", "peak_strain", "first_break_strain", "failed",
                "failure_record", "widths", "strain", "sigma", "snap_before")
-    series_columns = {
-        "time": "s", "axial_strain": "-", "diameter_strain": "-", "sigma_eq": "Pa", "force_top": "N/m",
-        "force_bottom": "N/m",
-        "damage": "-", "broken_bonds": "-", "lateral_stress": "Pa", "kinetic_energy": "J/m",
-    }
+    observables = (
+        Observable("time", "s", lambda s: s.steps * s.sim.dt),
+        Observable("axial_strain", "-", lambda s: s.strain),
+        Observable("diameter_strain", "-", lambda s: s.diameter_strain),
+        Observable("sigma_eq", "Pa", lambda s: s.sigma),
+        Observable("force_top", "N/m", lambda s: s.force_top),
+        Observable("force_bottom", "N/m", lambda s: s.force_bottom),
+        Observable("damage", "-", lambda s: s.damage.sample(s.state)),
+        Observable("broken_bonds", "-", lambda s: s.broken),
+        Observable("lateral_stress", "Pa", lambda s: s.lateral_stress),
+        Observable("kinetic_energy", "J/m", lambda s: s.kinetic_energy()),
+    )
+    # the platens close at platen_velocity throughout; failure is the first drop of the stress
+    # failure_drop below its running peak
+    phases = (
+        Phase("loading", "the platens close, each at platen_velocity",
+              ends=lambda s: s.sigma < (1.0 - s.config["failure_drop"]) * s.peak),
+        Phase("post_failure", "the platens go on closing, to post_failure_strain past the failure strain",
+              enter=lambda s: s._mark_failure()),
+    )
+
+    # the phase is the persisted failure flag (checkpoints written before phases resume as they were)
+    @property
+    def phase(self) -> str:
+        return "post_failure" if getattr(self, "failed", False) else "loading"
+
+    @phase.setter
+    def phase(self, name: str) -> None:
+        self.failed = name == "post_failure"
 
     # -- build --------------------------------------------------------------------------------
-    def build(self) -> None:
+    def make_sample(self):
         from gouge_warp.geometry.presets import brazilian_sample
 
         c = self.config
+        return brazilian_sample(disc_diameter=c["disc_diameter"], subgrain_size=c["subgrain_size"],
+                                lattice_noise=c["lattice_noise"], seed=c["seed"], gap_ini=c["gap_ini"])
+
+    def build(self, b, sample) -> None:
+        c = self.config
         D = c["disc_diameter"]
-        self.sample = brazilian_sample(disc_diameter=D, subgrain_size=c["subgrain_size"],
-                                       lattice_noise=c["lattice_noise"], seed=c["seed"], gap_ini=c["gap_ini"])
-        b = ModelBuilder()
-        for k, poly in enumerate(self.sample.polygons):
-            b.add_body(poly, density=c["density"], grain=int(self.sample.grain_id[k]), name=f"subgrain {k}")
-        b.add_bonds(self.sample.bonds)
-        allv = np.concatenate(self.sample.polygons)
+        add_sample_bodies(b, sample, c["density"])
+        allv = np.concatenate(sample.polygons)
         y_top, y_bot = allv[:, 1].max(), allv[:, 1].min()
         x_mid = 0.5 * (allv[:, 0].max() + allv[:, 0].min())
         w, t = 1.2 * D, 0.2 * D
         v = c["platen_velocity"]
-        self.top = b.add_wall(_box(x_mid - w / 2, y_top, x_mid + w / 2, y_top + t), motion="velocity",
+        self.top = b.add_wall(box(x_mid - w / 2, y_top, x_mid + w / 2, y_top + t), motion="velocity",
                               velocity=(0.0, -v), name="top platen")
-        self.bottom = b.add_wall(_box(x_mid - w / 2, y_bot - t, x_mid + w / 2, y_bot), motion="velocity",
+        self.bottom = b.add_wall(box(x_mid - w / 2, y_bot - t, x_mid + w / 2, y_bot), motion="velocity",
                                  velocity=(0.0, v), name="bottom platen")
         self.lateral = []
         if c["confinement_stress"] > 0:
@@ -84,13 +112,14 @@ class BrazilianScene(Scene):
             h = 0.9 * (y_top - y_bot)
             y_c = 0.5 * (y_top + y_bot)
             self.lateral = [
-                b.add_wall(_box(x_l - t, y_c - h / 2, x_l, y_c + h / 2), motion="servo", name="left wall"),
-                b.add_wall(_box(x_r, y_c - h / 2, x_r + t, y_c + h / 2), motion="servo", name="right wall"),
+                b.add_wall(box(x_l - t, y_c - h / 2, x_l, y_c + h / 2), motion="servo", name="left wall"),
+                b.add_wall(box(x_r, y_c - h / 2, x_r + t, y_c + h / 2), motion="servo", name="right wall"),
             ]
         b.set_domain(x_mid - 0.8 * D, y_bot - 0.4 * D, x_mid + 0.8 * D, y_top + 0.4 * D)
-        # The platens load the disc through its pole vertices: after failure one subgrain corner
-        # can carry the whole platen force, with overlaps near 30 % of a subgrain.
-        self.finalize(b, overlap_fraction=0.4)
+
+    def start(self) -> None:
+        c = self.config
+        D = c["disc_diameter"]
         if self.lateral:
             # servo mass from the disc's stiffness: the lateral wall's own period under the
             # contact stiffness of the disc's side stays 20x the critical step
@@ -118,11 +147,17 @@ class BrazilianScene(Scene):
         self.widths: list[tuple[float, float]] = []
         self.failed = False
         self.failure_record = None
-        v_close = 2 * v
-        self.steps_per_record = max(1, int(round(c["record_strain"] * D / (v_close * self.sim.dt))))
 
-    def restore_extra(self, extra: dict) -> None:
-        super().restore_extra(extra)
+    def _mark_failure(self) -> None:
+        # the modulus and the loaded half-angle come from the records before this one
+        self.failure_record = len(self.widths) - 1
+
+    def record_travel(self) -> tuple[float, float]:
+        # the platens close at twice platen_velocity: a record every record_strain of D
+        return self.config["record_strain"] * self.D, 2 * self.config["platen_velocity"]
+
+    def restore_persisted(self, extra: dict) -> None:
+        super().restore_persisted(extra)
         self.widths = [tuple(w) for w in self.widths]
         if self.snap_before is not None:
             self.snap_before = tuple(np.array(x, dtype=float) for x in self.snap_before)
@@ -142,34 +177,21 @@ class BrazilianScene(Scene):
         return float(q[self.top, 1] - q[self.bottom, 1])
 
     # -- loop -----------------------------------------------------------------------------------
-    def next_chunk(self) -> int:
-        return self.steps_per_record
-
-    def record(self) -> dict:
+    def measure(self) -> None:
         f = self.state.body_f_last.numpy()
         ft, fb = float(f[self.top, 1]), -float(f[self.bottom, 1])  # compressive reactions (N/m)
+        self.force_top, self.force_bottom = ft, fb
         self.strain = (self.gap0 - self._platen_gap()) / self.D
-        diameter_strain = (self.diameter0 - self._diameter()) / self.diameter0
+        self.diameter_strain = (self.diameter0 - self._diameter()) / self.diameter0
         self.sigma = 0.5 * (ft + fb) / self.D
-        broken = self.broken_bonds()
+        self.broken = broken = self.broken_bonds()
         if broken and math.isnan(self.first_break_strain):
             self.first_break_strain = self.strain
-        if not self.failed:
-            if self.sigma > self.peak:
-                self.peak, self.peak_strain = self.sigma, self.strain
-                self.snap_before = self.state.body_q.numpy().copy(), self.damage.subgrain(self.state)
-            elif self.sigma < (1.0 - self.config["failure_drop"]) * self.peak:
-                self.failed = True
-                self.failure_record = len(self.widths)
-        lateral = float("nan")
-        if self.lateral:
-            lateral = -float(f[self.lateral[0], 0]) / self.D
+        if not self.failed and self.sigma > self.peak:
+            self.peak, self.peak_strain = self.sigma, self.strain
+            self.snap_before = self.state.body_q.numpy().copy(), self.damage.subgrain(self.state)
+        self.lateral_stress = -float(f[self.lateral[0], 0]) / self.D if self.lateral else float("nan")
         self.widths.append((self.sigma, self._contact_width()))
-        ke = self.kinetic_energy()
-        return dict(time=self.steps * self.sim.dt, axial_strain=self.strain, diameter_strain=diameter_strain,
-                    sigma_eq=self.sigma, force_top=ft,
-                    force_bottom=fb, damage=self.damage.sample(self.state), broken_bonds=broken,
-                    lateral_stress=lateral, kinetic_energy=ke)
 
     def _contact_width(self) -> float:
         """Width (m) of the top platen's contact patch: the spread of the nodes touching it."""
@@ -250,7 +272,3 @@ class BrazilianScene(Scene):
         q = self.state.body_q.numpy().copy()
         plot_bodies(run_dir / "disc_final.png", self.model, q, self.damage.subgrain(self.state), "damage",
                     f"final, strain {self.strain:.2e}", mask=dyn, vmin=0, vmax=1)
-
-
-def _box(x0, y0, x1, y1) -> np.ndarray:
-    return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=float)

@@ -25,9 +25,10 @@ from pathlib import Path
 import numpy as np
 
 from gouge_warp.config import Param
-from gouge_warp.model import ModelBuilder
 
-from .base import Scene, SeriesWriter
+from .base import Observable, Phase, Scene
+from .building import add_sample_bodies, box, number_list
+from .run_folder import SeriesWriter
 
 
 def strain_from_height(wall_height: np.ndarray, h0: float | None) -> np.ndarray:
@@ -48,10 +49,6 @@ def values_at_strains(strain: np.ndarray, columns: dict[str, np.ndarray],
         k = int(np.argmax(hit)) if hit.any() else None
         out[e] = {name: (float(col[k]) if k is not None else float("nan")) for name, col in columns.items()}
     return out
-
-
-def _box(x0, y0, x1, y1) -> np.ndarray:
-    return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=float)
 
 
 class OedometerScene(Scene):
@@ -83,42 +80,68 @@ class OedometerScene(Scene):
     }
     default_preset = "reference"
     persist = ("h0", "strain", "stress", "map_strains", "loaded", "above")
-    series_columns = {"time": "s", "wall_height": "m", "vertical_strain": "-", "vertical_stress": "Pa",
-                      "damage": "-", "broken_bonds": "-", "kinetic_energy": "J/m"}
+    observables = (
+        Observable("time", "s", lambda s: s.steps * s.sim.dt),
+        Observable("wall_height", "m", lambda s: s.wall_height),
+        Observable("vertical_strain", "-", lambda s: s.strain),
+        Observable("vertical_stress", "Pa", lambda s: s.stress),
+        Observable("damage", "-", lambda s: s.damage.sample(s.state)),
+        Observable("broken_bonds", "-", lambda s: s.broken_bonds()),
+        Observable("kinetic_energy", "J/m", lambda s: s.kinetic_energy()),
+    )
+    # The packing is loaded once the stress has stayed above contact_stress over
+    # load_confirm_strain of travel (measure() counts the records); it is unloaded again when
+    # the stress falls back below (the packing collapsed and rearranges).
+    phases = (
+        Phase("approach", "the top wall moves down at approach_velocity (or V2 if faster)",
+              ends=lambda s: s.above >= s.confirm_records, enter=lambda s: s._unloaded()),
+        Phase("loading", "the top wall moves down at wall_velocity (V2)",
+              ends=lambda s: s.stress <= s.config["contact_stress"], enter=lambda s: s._loaded(), next="approach"),
+    )
 
-    def build(self) -> None:
+    # the phase is the persisted ``loaded`` flag (checkpoints written before phases resume as they were)
+    @property
+    def phase(self) -> str:
+        return "loading" if getattr(self, "loaded", False) else "approach"
+
+    @phase.setter
+    def phase(self, name: str) -> None:
+        self.loaded = name == "loading"
+
+    def make_sample(self):
         from gouge_warp.geometry.presets import oedometer_sample
 
         c = self.config
+        return oedometer_sample(n_grains=c["n_grains"], box_size=c["box_size"], grain_diameter=c["grain_diameter"],
+                                subgrain_size=c["subgrain_size"], seed=c["seed"],
+                                lattice_noise=c["lattice_noise"], gap_ini=c["gap_ini"])
+
+    def build(self, b, sample) -> None:
+        c = self.config
         L = c["box_size"]
-        self.sample = oedometer_sample(n_grains=c["n_grains"], box_size=L, grain_diameter=c["grain_diameter"],
-                                       subgrain_size=c["subgrain_size"], seed=c["seed"],
-                                       lattice_noise=c["lattice_noise"], gap_ini=c["gap_ini"])
-        b = ModelBuilder()
-        for k, poly in enumerate(self.sample.polygons):
-            b.add_body(poly, density=c["density"], grain=int(self.sample.grain_id[k]), name=f"subgrain {k}")
-        b.add_bonds(self.sample.bonds)
+        add_sample_bodies(b, sample, c["density"])
         t = 0.1 * L
-        self.bottom = b.add_wall(_box(-t, -t, L + t, 0.0), name="bottom wall")
-        self.left = b.add_wall(_box(-t, 0.0, 0.0, L + t), name="left wall")
-        self.right = b.add_wall(_box(L, 0.0, L + t, L + t), name="right wall")
-        self.top = b.add_wall(_box(0.0, L, L, L + t), motion="velocity", velocity=(0.0, -max(
+        self.bottom = b.add_wall(box(-t, -t, L + t, 0.0), name="bottom wall")
+        self.left = b.add_wall(box(-t, 0.0, 0.0, L + t), name="left wall")
+        self.right = b.add_wall(box(L, 0.0, L + t, L + t), name="right wall")
+        self.top = b.add_wall(box(0.0, L, L, L + t), motion="velocity", velocity=(0.0, -max(
             c["approach_velocity"], c["wall_velocity"])), name="top wall")
         b.set_domain(-t, -t, L + t, L + t)
-        self.finalize(b)
-        self.L = L
-        self.h0 = None  # zero-load height, m (provisional until self.loaded)
+
+    def start(self) -> None:
+        c = self.config
+        self.L = c["box_size"]
+        self.h0 = None  # zero-load height, m (provisional until loaded)
         self.loaded = False
         self.above = 0  # consecutive records above contact_stress
         self.confirm_records = max(1, int(np.ceil(c["load_confirm_strain"] / c["record_strain"])))
         self.strain = 0.0
         self.stress = 0.0
-        self.steps_per_record = max(1, int(round(c["record_strain"] * L / (c["wall_velocity"] * self.sim.dt))))
-        try:
-            self.map_strains = sorted(float(s) for s in str(c["map_strains"]).split(",") if s.strip())
-        except ValueError:
-            raise ValueError(f"map_strains must be comma-separated numbers, got {c['map_strains']!r}") from None
+        self.map_strains = number_list(c["map_strains"], "map_strains")
         self._maps_all = list(self.map_strains)
+
+    def record_travel(self) -> tuple[float, float]:
+        return self.config["record_strain"] * self.L, self.config["wall_velocity"]
 
     def _set_wall_speed(self) -> None:
         """V2 while the packing carries load, approach_velocity (if faster) while it does not."""
@@ -127,44 +150,38 @@ class OedometerScene(Scene):
         self.control.set_wall_velocity(self.top, 0.0, -v, 0.0)
         self.control.push()
 
-    def next_chunk(self) -> int:
-        return self.steps_per_record
+    def _loaded(self) -> None:
+        self.log.info("loaded: zero-load height %.6g m (stress above %g Pa over %d records); the wall "
+                      "now moves at V2 = %g m/s", self.h0, self.config["contact_stress"], self.above,
+                      self.config["wall_velocity"])
+        self._set_wall_speed()
+
+    def _unloaded(self) -> None:
+        self.log.info("unloaded at wall height %.6g m (stress %.3g Pa): the packing collapsed, the "
+                      "zero-load height is searched again", self.wall_height, self.stress)
+        self.map_strains = list(self._maps_all)
+        self._set_wall_speed()
 
     def _wall_height(self) -> float:
         q = self.state.body_q.numpy()
         return float(q[self.top, 1] - self.model.q0_np[self.top, 1] + self.L)
 
-    def record(self) -> dict:
+    def measure(self) -> None:
         # the mean over the record's steps: one step's force rings with the packing's vibration
         f = self.state.mean_force()
         self.state.reset_mean_force()
-        h = self._wall_height()
+        self.wall_height = h = self._wall_height()
         self.stress = float(f[self.top, 1]) / self.L
         if self.stress > self.config["contact_stress"]:
             self.h0 = h if self.h0 is None else self.h0
             self.above += 1
-            if not self.loaded and self.above >= self.confirm_records:
-                self.loaded = True
-                self.log.info("loaded: zero-load height %.6g m (stress above %g Pa over %d records); the wall "
-                              "now moves at V2 = %g m/s", self.h0, self.config["contact_stress"], self.above,
-                              self.config["wall_velocity"])
-                self._set_wall_speed()
         else:  # not (or no longer) carrying load: the zero-load height is still ahead
-            if self.loaded:
-                self.log.info("unloaded at wall height %.6g m (stress %.3g Pa): the packing collapsed, the "
-                              "zero-load height is searched again", h, self.stress)
-                self.loaded = False
-                self.map_strains = list(self._maps_all)
-                self._set_wall_speed()
             self.h0, self.above = None, 0
         self.strain = 0.0 if self.h0 is None else (self.h0 - h) / self.h0
+
+    def after_record(self) -> None:
         while self.loaded and self.map_strains and self.strain >= self.map_strains[0]:
             self._damage_map(self.map_strains.pop(0))
-        broken = self.broken_bonds()
-        ke = self.kinetic_energy()
-        return dict(time=self.steps * self.sim.dt, wall_height=h, vertical_strain=self.strain,
-                    vertical_stress=self.stress, damage=self.damage.sample(self.state), broken_bonds=broken,
-                    kinetic_energy=ke)
 
     def _damage_map(self, strain: float) -> None:
         from gouge_warp.io.plots import plot_bodies

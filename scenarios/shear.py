@@ -35,9 +35,10 @@ from pathlib import Path
 import numpy as np
 
 from gouge_warp.config import Param
-from gouge_warp.model import ModelBuilder
 
-from .base import Scene, SeriesWriter
+from .base import Observable, Phase, Scene
+from .building import add_sample_bodies, number_list
+from .run_folder import SeriesWriter
 
 
 class ShearScene(Scene):
@@ -82,15 +83,37 @@ class ShearScene(Scene):
                       map_displacements="0,0.05e-3,0.1e-3"),
     }
     default_preset = "reference"
-    series_columns = {
-        "time": "s", "phase": "-", "shear_displacement": "m", "friction": "-", "shear_stress": "Pa",
-        "normal_stress": "Pa", "target_stress": "Pa", "servo_error": "Pa", "layer_thickness": "m",
-        "compaction": "-", "damage": "-", "damage_relative": "-", "inertial_number": "-",
-        "inertial_number_tip_gap": "-", "broken_bonds": "-",
-    }
-    PHASES = ("approach", "ramp", "hold", "shear")
     persist = ("phase", "t", "t_phase", "disp", "h_shear", "hold_ref", "sigma", "target", "errors",
                "max_inertial", "max_inertial_tip", "map_disps", "damage_reference")
+    observables = (
+        Observable("time", "s", lambda s: s.t),
+        Observable("phase", "-", lambda s: s.phase_index()),
+        Observable("shear_displacement", "m", lambda s: s.disp),
+        Observable("friction", "-", lambda s: s.tau / s.sigma if s.sigma > 0 else float("nan")),
+        Observable("shear_stress", "Pa", lambda s: s.tau),
+        Observable("normal_stress", "Pa", lambda s: s.sigma),
+        Observable("target_stress", "Pa", lambda s: s.target),
+        Observable("servo_error", "Pa", lambda s: s.sigma - s.target),
+        Observable("layer_thickness", "m", lambda s: s.h),
+        Observable("compaction", "-", lambda s: (s.h_shear - s.h) / s.h_shear if s.h_shear else 0.0),
+        Observable("damage", "-", lambda s: s.damage.sample(s.state)),
+        Observable("damage_relative", "-", lambda s: s.damage.sample(s.state, relative=True) if s.h_shear else 0.0),
+        Observable("inertial_number", "-", lambda s: s.inertial),
+        Observable("inertial_number_tip_gap", "-", lambda s: s.inertial_tip),
+        Observable("broken_bonds", "-", lambda s: s.broken_bonds()),
+    )
+    phases = (
+        Phase("approach", "the top block moves down at approach_velocity",
+              ends=lambda s: s.sigma >= 0.01 * s.config["normal_stress"], enter=None),
+        Phase("ramp", "the servo drives the top block; its target grows linearly to normal_stress over ramp_time",
+              enter=lambda s: s._servo_on(), before_chunk=lambda s: s._ramp_target(),
+              ends=lambda s: s.t_phase >= s.config["ramp_time"]),
+        Phase("hold", "the servo holds normal_stress until the compaction is steady",
+              enter=lambda s: s._hold(), ends=lambda s: s._compaction_steady()),
+        Phase("shear", "the top block moves along x at shear_velocity; the servo holds normal_stress",
+              enter=lambda s: s._shear()),
+    )
+    PHASES = tuple(p.name for p in phases)  # the series' phase column is an index into this
 
     @property
     def damage_reference(self):
@@ -113,20 +136,24 @@ class ShearScene(Scene):
             tooth_tip_width=c["tooth_tip_width"], block_thickness=c["block_thickness"],
             lattice_noise=c["lattice_noise"], gap_ini=c["gap_ini"])
 
-    def build(self) -> None:
+    def make_builder(self):
+        from gouge_warp.model import ModelBuilder
+
+        return ModelBuilder(periodic_x=(0.0, self.config["period_length"]))
+
+    def build(self, b, s) -> None:
         c = self.config
-        self.sample = s = self.make_sample()
         L = c["period_length"]
-        b = ModelBuilder(periodic_x=(0.0, L))
-        for k, poly in enumerate(s.polygons):
-            b.add_body(poly, density=c["density"], grain=int(s.grain_id[k]), name=f"subgrain {k}")
-        b.add_bonds(s.bonds)
+        add_sample_bodies(b, s, c["density"])
         self.bottom = b.add_wall(s.walls["bottom_block"], name="bottom block", periodic_span=True)
         self.top = b.add_wall(s.walls["top_block"], motion="servo", name="top block", periodic_span=True)
         y0, y1 = s.domain["y0"], s.domain["y1"]
         t = c["block_thickness"]
         b.set_domain(0.0, y0 - t, L, y1 + t)
-        self.finalize(b)
+
+    def start(self) -> None:
+        c, s = self.config, self.sample
+        L = c["period_length"]
         self.L = L
         k_face = 2.0 * self.law.k_n * L
         # in critical steps, not steps: tied to dt, the block's mass went as dt^2, so that
@@ -156,11 +183,10 @@ class ShearScene(Scene):
         layer = s.info.get("layer", {})
         self.tip_gap_offset = (float(layer["layer_thickness"] - layer["tip_to_tip"])
                                if "tip_to_tip" in layer else 0.0)
-        self.steps_per_record = max(1, int(round(c["record_displacement"] / (c["shear_velocity"] * self.sim.dt))))
-        try:
-            self.map_disps = sorted(float(v) for v in str(c["map_displacements"]).split(",") if v.strip())
-        except ValueError:
-            raise ValueError(f"map_displacements must be comma-separated numbers, got {c['map_displacements']!r}") from None
+        self.map_disps = number_list(c["map_displacements"], "map_displacements")
+
+    def record_travel(self) -> tuple[float, float]:
+        return self.config["record_displacement"], self.config["shear_velocity"]
 
     # -- helpers ------------------------------------------------------------------------------
     def thickness(self) -> float:
@@ -175,14 +201,12 @@ class ShearScene(Scene):
         self.control.push()
 
     # -- loop -----------------------------------------------------------------------------------
-    def next_chunk(self) -> int:
+    def _ramp_target(self) -> None:
         c = self.config
-        if self.phase == "ramp":
-            self._set_target(c["normal_stress"] * min(1.0, (self.t_phase + self.steps_per_record * self.sim.dt)
-                                                       / c["ramp_time"]))
-        return self.steps_per_record
+        self._set_target(c["normal_stress"] * min(1.0, (self.t_phase + self.steps_per_record * self.sim.dt)
+                                                   / c["ramp_time"]))
 
-    def record(self) -> dict:
+    def measure(self) -> None:
         c = self.config
         dt_chunk = self.steps_per_record * self.sim.dt
         self.t += dt_chunk
@@ -191,74 +215,74 @@ class ShearScene(Scene):
             self.disp += c["shear_velocity"] * dt_chunk
         f = self.state.body_f_last.numpy()
         self.sigma = float(f[self.top, 1]) / self.L
-        tau = -float(f[self.top, 0]) / self.L
-        h = self.thickness()
-        err = self.sigma - self.target
-        row = dict(time=self.t, phase=self.PHASES.index(self.phase), shear_displacement=self.disp,
-                   friction=tau / self.sigma if self.sigma > 0 else float("nan"), shear_stress=tau,
-                   normal_stress=self.sigma, target_stress=self.target, servo_error=err, layer_thickness=h,
-                   compaction=(self.h_shear - h) / self.h_shear if self.h_shear else 0.0,
-                   damage=self.damage.sample(self.state),
-                   damage_relative=self.damage.sample(self.state, relative=True) if self.h_shear else 0.0,
-                   inertial_number=float("nan"), inertial_number_tip_gap=float("nan"),
-                   broken_bonds=self.broken_bonds())
+        self.tau = -float(f[self.top, 0]) / self.L
+        self.h = h = self.thickness()
+        self.inertial = self.inertial_tip = float("nan")
         if self.phase == "shear":
-            self.errors.append(err)
+            self.errors.append(self.sigma - self.target)
             if self.sigma > 0:
-                inertial = self._inertial_number(h)
-                row["inertial_number"] = inertial
+                self.inertial = inertial = self._inertial_number(h)
                 if inertial > 1e-3 and self.max_inertial <= 1e-3:
                     self.log.warning("inertial number %.2e exceeds 1e-3 at %.3g m of shear: not quasi-static",
                                      inertial, self.disp)
                 self.max_inertial = max(self.max_inertial, inertial)
                 h_tip = h - self.tip_gap_offset
                 if h_tip > 0:
-                    inertial_tip = self._inertial_number(h_tip)
-                    row["inertial_number_tip_gap"] = inertial_tip
-                    self.max_inertial_tip = max(self.max_inertial_tip, inertial_tip)
-            while self.map_disps and self.disp >= self.map_disps[0] - 1e-12:
-                self._maps(self.map_disps.pop(0))
-        self._advance_phase(h)
-        return row
+                    self.inertial_tip = self._inertial_number(h_tip)
+                    self.max_inertial_tip = max(self.max_inertial_tip, self.inertial_tip)
+
+    def after_record(self) -> None:
+        # the maps are drawn at the record that reaches their displacement (the first one at
+        # the start of shear, right after the damage reference is reset)
+        while self.phase == "shear" and self.map_disps and self.disp >= self.map_disps[0] - 1e-12:
+            self._maps(self.map_disps.pop(0))
 
     def _inertial_number(self, thickness: float) -> float:
         """I = (V3 / thickness) d50 sqrt(rho / sigma_N) at the measured normal stress."""
         c = self.config
         return (c["shear_velocity"] / thickness) * c["d50"] * math.sqrt(c["density"] / self.sigma)
 
-    def _advance_phase(self, h: float) -> None:
+    def _servo_on(self) -> None:
+        """From here the block is force-driven: the servo takes over at the stress reached."""
         c = self.config
-        if self.phase == "approach" and self.sigma >= 0.01 * c["normal_stress"]:
-            # from here the block is force-driven: the servo takes over at the stress reached
-            self.phase, self.t_phase = "ramp", self.sigma / c["normal_stress"] * c["ramp_time"]
-            self.control.set_wall_velocity(self.top, 0.0, 0.0, 0.0)
-            self.state_qd_zero_top()
-            self.control.set_servo(self.top, force_y=-self.sigma * self.L, mass=self.servo_mass, damping=self.servo_c,
-                                   follow_time=self.servo_follow_s)
-            self.target = self.sigma
-            self.log.info("top block touched the gouge at t = %.3g s; servo on", self.t)
-        elif self.phase == "ramp" and self.t_phase >= c["ramp_time"]:
-            self._set_target(c["normal_stress"])
-            self.phase, self.t_phase, self.hold_ref = "hold", 0.0, [0.0, h]
-            self.log.info("normal stress reached %.3g Pa at t = %.3g s; holding", self.sigma, self.t)
-        elif self.phase == "hold":
-            t_ref, h_ref = self.hold_ref
-            if self.t_phase - t_ref >= c["hold_window"]:
-                steady = (abs(h - h_ref) <= c["hold_tolerance"] * h
-                          and abs(self.sigma - self.target) <= c["servo_tolerance"] * self.target)
-                if steady or self.t_phase >= c["max_hold_time"]:
-                    if not steady:
-                        self.log.warning("compaction not steady after max_hold_time = %.3g s; shearing anyway",
-                                         c["max_hold_time"])
-                    self.phase, self.t_phase = "shear", 0.0
-                    self.h_shear = h
-                    self.damage.reset(self.state)
-                    self.control.set_wall_velocity(self.top, c["shear_velocity"], 0.0, 0.0)
-                    self.log.info("compaction steady (h = %.6g m); shearing at %.3g m/s", h, c["shear_velocity"])
-                    if self.map_disps and self.map_disps[0] <= 0.0:
-                        self._maps(self.map_disps.pop(0))
-                else:
-                    self.hold_ref = [self.t_phase, h]
+        self.t_phase = self.sigma / c["normal_stress"] * c["ramp_time"]
+        self.control.set_wall_velocity(self.top, 0.0, 0.0, 0.0)
+        self.state_qd_zero_top()
+        self.control.set_servo(self.top, force_y=-self.sigma * self.L, mass=self.servo_mass, damping=self.servo_c,
+                               follow_time=self.servo_follow_s)
+        self.target = self.sigma
+        self.log.info("top block touched the gouge at t = %.3g s; servo on", self.t)
+
+    def _hold(self) -> None:
+        self._set_target(self.config["normal_stress"])
+        self.t_phase, self.hold_ref = 0.0, [0.0, self.h]
+        self.log.info("normal stress reached %.3g Pa at t = %.3g s; holding", self.sigma, self.t)
+
+    def _compaction_steady(self) -> bool:
+        """The hold's end, checked once per hold_window: the thickness changed by less than
+        hold_tolerance of itself over the window and the stress is within servo_tolerance of the
+        target (or max_hold_time is over). Otherwise the next window starts here."""
+        c, h = self.config, self.h
+        t_ref, h_ref = self.hold_ref
+        if self.t_phase - t_ref < c["hold_window"]:
+            return False
+        steady = (abs(h - h_ref) <= c["hold_tolerance"] * h
+                  and abs(self.sigma - self.target) <= c["servo_tolerance"] * self.target)
+        if steady or self.t_phase >= c["max_hold_time"]:
+            if not steady:
+                self.log.warning("compaction not steady after max_hold_time = %.3g s; shearing anyway",
+                                 c["max_hold_time"])
+            return True
+        self.hold_ref = [self.t_phase, h]
+        return False
+
+    def _shear(self) -> None:
+        c = self.config
+        self.t_phase = 0.0
+        self.h_shear = self.h
+        self.damage.reset(self.state)
+        self.control.set_wall_velocity(self.top, c["shear_velocity"], 0.0, 0.0)
+        self.log.info("compaction steady (h = %.6g m); shearing at %.3g m/s", self.h, c["shear_velocity"])
 
     def state_qd_zero_top(self) -> None:
         """Stop the top block before the servo takes it over (no carried-over approach speed)."""

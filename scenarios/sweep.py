@@ -67,7 +67,8 @@ def case_name(case: dict, names: list[str]) -> str:
 
 def run_sweep(path: Path, out: Path, device: str | None = None, quiet: bool = False,
               preset: str | None = None) -> Path:
-    from gouge_warp.cli import scene_class
+    from gouge_warp.scenarios import scene_class
+    from gouge_warp.scenarios.runner import run_scene
 
     study = load_study(path)
     if preset is not None:
@@ -95,7 +96,7 @@ def run_sweep(path: Path, out: Path, device: str | None = None, quiet: bool = Fa
                 shutil.rmtree(run_dir)
             print(f"[{i + 1}/{len(all_cases)}] {run_dir.name}", flush=True)
             try:
-                cls(cfg).run(run_dir, progress=False if quiet else None)
+                run_scene(cls(cfg), run_dir, progress=False if quiet else None)
             except Exception as exc:  # noqa: BLE001 - one case's failure must not lose the others
                 msg = f"{type(exc).__name__}: {exc}"
                 print(f"  case failed (its folder keeps run.log and the series so far): {msg}", flush=True)

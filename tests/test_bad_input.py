@@ -20,6 +20,7 @@ from gouge_warp.laws import ContactLaw
 from gouge_warp.model import ContactOptions, ModelBuilder
 from gouge_warp.scenarios.brazilian import BrazilianScene
 from gouge_warp.scenarios.oedometer import OedometerScene
+from gouge_warp.scenarios.runner import Runner
 from gouge_warp.scenarios.shear import ShearScene
 from gouge_warp.simulator import Simulator
 
@@ -39,7 +40,7 @@ def brazilian(**overrides):
 
 def build_scene(cls, preset, **overrides):
     """Configure and build a scene; the geometry checks come before anything heavy."""
-    cls(cls.configure(preset, None, dict(device="cpu") | overrides)).build()
+    Runner(cls(cls.configure(preset, None, dict(device="cpu") | overrides))).build()
 
 
 def add_body(vertices, name="grain 7", **kw):

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from gouge_warp.scenarios.base import resume_run
+from gouge_warp.scenarios.runner import resume_run, run_scene
 from gouge_warp.scenarios.brazilian import BrazilianScene
 
 MICRO = dict(disc_diameter=60e-6, subgrain_size=10e-6, platen_velocity=1.0, max_strain=0.004, record_strain=1e-4,
@@ -18,7 +18,7 @@ def micro(**kw):
 
 def test_brazilian_products(tmp_path):
     out = tmp_path / "run"
-    summary = micro().run(out, progress=False)
+    summary = run_scene(micro(), out, progress=False)
     for key in ("diametral_strength_pa", "first_failure_strain", "young_modulus_pa", "final_damage", "n_subgrains",
                 "n_bonds", "steps", "wall_time_s", "device"):
         assert key in summary
@@ -40,11 +40,11 @@ def test_resume_continues_identically(tmp_path, monkeypatch):
     """A run interrupted after a checkpoint and resumed gives the same series as an
     uninterrupted run (CPU: bit for bit)."""
     full = tmp_path / "full"
-    micro().run(full, progress=False)
+    run_scene(micro(), full, progress=False)
     cut = tmp_path / "cut"
     scene = micro(checkpoint_every_s=1e-9)
     calls = {"n": 0}
-    original = BrazilianScene.record
+    original = BrazilianScene.measure
 
     def interrupted(self):
         calls["n"] += 1
@@ -52,10 +52,10 @@ def test_resume_continues_identically(tmp_path, monkeypatch):
             raise KeyboardInterrupt("simulated crash")
         return original(self)
 
-    monkeypatch.setattr(BrazilianScene, "record", interrupted)
+    monkeypatch.setattr(BrazilianScene, "measure", interrupted)
     with pytest.raises(KeyboardInterrupt):
-        scene.run(cut, progress=False)
-    monkeypatch.setattr(BrazilianScene, "record", original)
+        run_scene(scene, cut, progress=False)
+    monkeypatch.setattr(BrazilianScene, "measure", original)
     assert not (cut / "summary.json").exists()
     assert resume_run(cut, progress=False) == 0
     a = np.loadtxt(full / "series.csv", delimiter=",", skiprows=1)
@@ -75,9 +75,9 @@ def test_wall_time_limit_stops_cleanly_and_resume_finishes(tmp_path):
     """max_wall_time_s ends an invocation with a checkpoint and no summary; resuming (twice, the
     limit changed on the command line the second time) finishes the same series as one run."""
     full = tmp_path / "full"
-    micro().run(full, progress=False)
+    run_scene(micro(), full, progress=False)
     cut = tmp_path / "cut"
-    stopped = micro(max_wall_time_s=1e-6).run(cut, progress=False)  # stops after the first record
+    stopped = run_scene(micro(max_wall_time_s=1e-6), cut, progress=False)  # stops after the first record
     assert stopped["stopped"] is True and stopped["run_segments"] == 1
     assert not (cut / "summary.json").exists()
     assert list((cut / "checkpoints").glob("*")), "the stop must leave a checkpoint"
@@ -94,14 +94,14 @@ def test_wall_time_limit_stops_cleanly_and_resume_finishes(tmp_path):
 
 def test_bad_input_resume_refuses_physics_overrides(tmp_path):
     cut = tmp_path / "cut"
-    micro(max_wall_time_s=1e-6).run(cut, progress=False)
+    run_scene(micro(max_wall_time_s=1e-6), cut, progress=False)
     with pytest.raises(ValueError, match="resume can change only max_wall_time_s"):
         resume_run(cut, progress=False, overrides={"k_n": 1e15})
 
 
 def test_resume_may_move_the_run_to_another_device(tmp_path, device):
     cut = tmp_path / "cut"
-    micro(max_wall_time_s=1e-6, device="cpu").run(cut, progress=False)
+    run_scene(micro(max_wall_time_s=1e-6, device="cpu"), cut, progress=False)
     assert resume_run(cut, progress=False, overrides={"device": device, "max_wall_time_s": None}) == 0
     assert json.loads((cut / "summary.json").read_text())["device"].startswith(device.split(":")[0])
 
@@ -110,7 +110,7 @@ def test_vtk_off_writes_hdf5_snapshots_only(tmp_path):
     import h5py
 
     out = tmp_path / "run"
-    micro(vtk=False).run(out, progress=False)
+    run_scene(micro(vtk=False), out, progress=False)
     assert not (out / "snapshots.pvd").exists() and not (out / "vtk").exists()
     with h5py.File(out / "run.h5", "r") as f:
         assert f["particles/bodies/position/value"].shape[0] >= 2
@@ -118,7 +118,7 @@ def test_vtk_off_writes_hdf5_snapshots_only(tmp_path):
 
 def test_resume_of_finished_run_is_a_noop(tmp_path, capsys):
     out = tmp_path / "run"
-    micro().run(out, progress=False)
+    run_scene(micro(), out, progress=False)
     before = (out / "series.csv").read_text()
     assert resume_run(out, progress=False) == 0
     assert "already finished" in capsys.readouterr().out
@@ -175,14 +175,14 @@ def test_a_failed_sweep_case_is_recorded_and_the_others_run(tmp_path, monkeypatc
 
     study = tmp_path / "study.toml"
     study.write_text(MICRO_STUDY)
-    original = OedometerScene.record
+    original = OedometerScene.measure
 
     def failing(self):
         if self.config["c_bond"] == 100e6 and self.steps > 2000:
             raise RuntimeError("simulated blow-up")
         return original(self)
 
-    monkeypatch.setattr(OedometerScene, "record", failing)
+    monkeypatch.setattr(OedometerScene, "measure", failing)
     out = tmp_path / "out"
     assert main(["sweep", str(study), "--out", str(out), "--device", "cpu", "--quiet"]) == 1
     import csv
@@ -193,7 +193,7 @@ def test_a_failed_sweep_case_is_recorded_and_the_others_run(tmp_path, monkeypatc
     assert (out / rows[0]["case"] / "run.log").exists() and (out / "study_strains.png").exists()
     ok_summary = out / rows[1]["case"] / "summary.json"
     before = ok_summary.stat().st_mtime_ns
-    monkeypatch.setattr(OedometerScene, "record", original)
+    monkeypatch.setattr(OedometerScene, "measure", original)
     run_sweep(study, out, device="cpu", quiet=True)
     rows = list(csv.DictReader(open(out / "summary.csv")))
     assert [r["status"] for r in rows] == ["ok", "ok"]
@@ -212,6 +212,6 @@ def test_stiff_oedometer_case_runs_past_the_strain_where_it_tripped_the_overlap_
     cfg = OedometerScene.configure("small", None, dict(device="cpu", k_n=8e15, k_t=8e15, k_bond=8e15,
                                                        max_strain=0.015, map_strains="", snapshot_every=0,
                                                        vtk=False))
-    summary = OedometerScene(cfg).run(tmp_path / "stiff", progress=False)
+    summary = run_scene(OedometerScene(cfg), tmp_path / "stiff", progress=False)
     assert summary["zero_load_confirmed"] and summary["final_strain"] >= 0.015
     assert summary["final_stress_pa"] > 0

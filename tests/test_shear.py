@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from gouge_warp.geometry.sample import Sample
+from gouge_warp.scenarios.runner import run_scene
 from gouge_warp.scenarios.shear import ShearScene
 
 L, H, W = 1e-3, 0.2e-3, 0.4e-3  # period, block height and width (m)
@@ -38,7 +39,7 @@ def run_block(tmp_path, device, name="run", shift=0.0, **kw):
     cfg = BlockScene.configure("reference", None, SLIDER | {"device": device} | kw)
     scene = BlockScene(cfg)
     scene.shift = shift
-    summary = scene.run(tmp_path / name, progress=False)
+    summary = run_scene(scene, tmp_path / name, progress=False)
     data = np.genfromtxt(tmp_path / name / "series.csv", delimiter=",", names=True)
     return scene, summary, data
 
@@ -82,7 +83,7 @@ def test_teeth_no_tunnelling_at_reference_velocity(tmp_path, device):
                                                    record_displacement=1e-6, map_displacements="",
                                                    snapshot_every=0))
     scene = ShearScene(cfg)
-    summary = scene.run(tmp_path / "teeth", progress=False)
+    summary = run_scene(scene, tmp_path / "teeth", progress=False)
     deepest = -float(scene.state.min_gap.numpy()[0])
     assert deepest < 0.05 * cfg["subgrain_size"]
     # the tip gap is narrower than the mean free thickness: its inertial number is the higher one
@@ -129,7 +130,7 @@ def test_servo_holds_sigma_n_on_an_elastic_packing(tmp_path, device):
         approach_velocity=0.5, ramp_time=1e-5, hold_window=3e-6, max_hold_time=5e-5, map_displacements="",
         d50=2 * PackingScene.R, snapshot_every=0))
     scene = PackingScene(cfg)
-    summary = scene.run(tmp_path / "packing", progress=False)
+    summary = run_scene(scene, tmp_path / "packing", progress=False)
     data = np.genfromtxt(tmp_path / "packing" / "series.csv", delimiter=",", names=True)
     hold = data["phase"] == ShearScene.PHASES.index("hold")
     shear = data["phase"] == ShearScene.PHASES.index("shear")

@@ -26,7 +26,8 @@ from gouge_warp.geometry.teeth import ToothProfile, toothed_block
 from gouge_warp.io.checkpoint import checkpoint_path, latest_checkpoint, load_checkpoint, restore, save_checkpoint
 from gouge_warp.laws import ContactLaw
 from gouge_warp.model import ContactOptions, ModelBuilder
-from gouge_warp.scenarios.base import Scene
+from gouge_warp.scenarios.base import Observable, Phase, Scene
+from gouge_warp.scenarios.runner import run_scene
 from gouge_warp.simulator import Simulator, check_initial_overlaps
 
 A = 20e-6
@@ -518,29 +519,30 @@ class TinyScene(Scene):
         Param("bad_geometry", False, kind=bool, doc="give one body a clockwise outline"),
     ]
     common_overrides = dict(k_n=KN, k_t=KN, checkpoint_every_s=1e-9, snapshot_every=0, check_interval=10)
-    series_columns = {"time": "s", "kinetic_energy": "J/m"}
+    observables = (Observable("time", "s", lambda s: s.state.time),
+                   Observable("kinetic_energy", "J/m", lambda s: kinetic_energy(s.model, s.state)))
+    phases = (Phase("rattle", "fixed walls", before_chunk=lambda s: s.count_chunk()),)
 
-    def build(self) -> None:
-        c = self.config
-        b = random_packing(3, A, seed=2, speed=1.0, box=True)
-        if c["bad_geometry"]:
-            b.add_body(rect(0, 10 * A, A, A)[::-1], name="inverted grain")
-        law = ContactLaw(k_n=c["k_n"], k_t=c["k_t"], mu_p=c["mu_p"], gamma=c["gamma"])
-        self.model = b.finalize(law, device=self.device)
-        self.sim = Simulator(self.model, dt_safety=c["dt_safety"], check_interval=c["check_interval"])
-        self.state, self.control = self.model.state(), self.model.control()
+    def make_builder(self):
+        return random_packing(3, A, seed=2, speed=1.0, box=True)
+
+    def build(self, builder, sample) -> None:
+        if self.config["bad_geometry"]:
+            builder.add_body(rect(0, 10 * A, A, A)[::-1], name="inverted grain")
+
+    def start(self) -> None:
         self.chunks = 0
 
-    def next_chunk(self) -> int:
+    def record_travel(self):
+        # a wall at 1 m/s travels steps_per_record steps' worth of metres per record
+        return self.config["steps_per_record"] * self.sim.dt, 1.0
+
+    def count_chunk(self) -> None:
         if self.chunks == self.config["fail_after"]:
             qd = self.state.body_qd.numpy().copy()
             qd[4, 0] = np.nan
             self.state.body_qd.assign(qd)
         self.chunks += 1
-        return self.config["steps_per_record"]
-
-    def record(self) -> dict:
-        return dict(time=self.state.time, kinetic_energy=kinetic_energy(self.model, self.state))
 
     def done(self) -> bool:
         return self.chunks >= self.config["records"]
@@ -555,7 +557,7 @@ def _tiny(device, **overrides):
 
 def test_tiny_scene_runs_to_the_end(device, tmp_path):
     out = tmp_path / "run"
-    summary = _tiny(device).run(out, progress=False)
+    summary = run_scene(_tiny(device), out, progress=False)
     assert summary["records"] == 6
     assert (out / "summary.json").exists() and (out / "run.log").exists()
 
@@ -563,14 +565,14 @@ def test_tiny_scene_runs_to_the_end(device, tmp_path):
 def test_build_failure_leaves_no_run_folder(device, tmp_path):
     out = tmp_path / "run"
     with pytest.raises(ValueError, match="inverted grain: vertices are clockwise"):
-        _tiny(device, bad_geometry=True).run(out, progress=False)
+        run_scene(_tiny(device, bad_geometry=True), out, progress=False)
     assert not out.exists()
 
 
 def test_failure_in_the_first_chunk_leaves_no_run_folder(device, tmp_path):
     out = tmp_path / "run"
     with pytest.raises(InstabilityError, match="non-finite"):
-        _tiny(device, fail_after=0).run(out, progress=False)
+        run_scene(_tiny(device, fail_after=0), out, progress=False)
     assert not out.exists()
 
 
@@ -578,14 +580,14 @@ def test_failure_in_the_first_chunk_leaves_an_existing_folder_as_it_was(device, 
     out = tmp_path / "run"
     out.mkdir()
     with pytest.raises(InstabilityError):
-        _tiny(device, fail_after=0).run(out, progress=False)
+        run_scene(_tiny(device, fail_after=0), out, progress=False)
     assert sorted(p.name for p in out.iterdir()) == []
 
 
 def test_failure_mid_run_keeps_log_series_and_last_good_checkpoint(device, tmp_path):
     out = tmp_path / "run"
     with pytest.raises(InstabilityError, match=r"\(body 4\) showed a non-finite"):
-        _tiny(device, fail_after=3).run(out, progress=False)
+        run_scene(_tiny(device, fail_after=3), out, progress=False)
     log = (out / "run.log").read_text()
     assert "run failed" in log and "InstabilityError" in log
     rows = (out / "series.csv").read_text().strip().splitlines()

@@ -1,0 +1,313 @@
+"""Runner: builds a scene and runs it to its end in a run folder.
+
+It owns what every scene shares: the Model's finalization, the loop of chunks (each the steps of
+one record interval, from the scene's record travel and speed in physical units), the phases,
+the series records, snapshots (run.h5 and VTK), checkpoints, the ``max_wall_time_s`` and
+``max_steps`` stops, resume, the summary and the plots. The scene declares; the Runner calls it
+between chunks and never the other way round. A scene never calls a kernel: it talks to the
+Simulator and reads host copies of the State.
+
+Per record, in this order: the phase's ``before_chunk``, the chunk of steps, ``scene.measure()``,
+the row of observables, at most one phase change, ``scene.after_record()``.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import time
+from pathlib import Path
+
+from gouge_warp import __version__
+from gouge_warp.device import device_description
+from gouge_warp.jsonable import json_text
+from gouge_warp.provenance import code_commit
+
+from .run_folder import RunFolder
+
+
+def steps_per_record(travel: float, speed: float, dt: float) -> int:
+    """Steps of one record interval: the time a wall moving at ``speed`` (m/s) takes to travel
+    ``travel`` (m), in steps of ``dt`` (s), at least one."""
+    return max(1, int(round(travel / (speed * dt))))
+
+
+class Runner:
+    """Runs ``scene`` (a configured Scene). progress: True / False shows / hides the bar, None
+    shows it on terminals."""
+
+    def __init__(self, scene, progress: bool | None = None):
+        self.scene = scene
+        self.progress = progress
+        self.steps = 0  # steps of the whole run (earlier segments of a resumed run included)
+        self.segments = 1  # invocations (run, then each resume) that made this run
+        self.wall_time_before_s = 0.0  # wall time of the segments before a resume, s
+        self._t_start = time.perf_counter()
+
+    # -- build ------------------------------------------------------------------------------------
+    def build(self) -> None:
+        """Sample, bodies and walls, the finalized Model, its simulator, state and control, then the
+        scene's start (controls, reference measures). Raises before any file exists."""
+        from gouge_warp.damage import DamageCounter
+        from gouge_warp.laws import ContactLaw
+        from gouge_warp.model import ContactOptions
+        from gouge_warp.simulator import Simulator, check_initial_overlaps
+
+        scene, c = self.scene, self.scene.config
+        scene.sample = scene.make_sample()
+        builder = scene.make_builder()
+        scene.build(builder, scene.sample)
+        scene.law = ContactLaw(**c.law_dict())
+        opts = ContactOptions(node_spacing=c["node_spacing"], skin=c["skin"], overlap_fraction=scene.overlap_fraction)
+        scene.model = builder.finalize(scene.law, device=scene.device, precision=c["precision"], options=opts)
+        overlaps = check_initial_overlaps(scene.model)
+        if overlaps:
+            a, b, g = overlaps[0]
+            raise ValueError(f"initial overlap of {-g:.3g} m between {a} and {b} ({len(overlaps)} overlapping pairs): "
+                             f"the sample is not a valid starting packing")
+        scene.sim = Simulator(scene.model, dt_safety=c["dt_safety"], check_interval=c["check_interval"])
+        scene.state, scene.control = scene.model.state(), scene.model.control()
+        scene.damage = DamageCounter(scene.model)
+        scene.steps = 0
+        scene.start()
+        scene.steps_per_record = steps_per_record(*scene.record_travel(), scene.sim.dt)
+
+    # -- run and resume -----------------------------------------------------------------------------
+    def run(self, out: str | Path) -> dict:
+        """Build, run to the end and write every product into the run folder ``out``."""
+        self._t_start = time.perf_counter()
+        self._check_writers()
+        self.build()  # any failure here leaves no folder behind
+        self.folder = RunFolder(out)
+        self.folder.claim()
+        self.steps = 0
+        try:
+            self._open_products(resume=None)
+        except BaseException:
+            self.folder.remove_own_files()
+            raise
+        return self._loop()
+
+    def resume(self, out: str | Path, ckpt_path: Path) -> dict:
+        """Continue the run in ``out`` from the checkpoint ``ckpt_path``."""
+        from gouge_warp.io.checkpoint import load_checkpoint, restore
+
+        scene = self.scene
+        self._t_start = time.perf_counter()
+        self._check_writers()
+        self.build()
+        ckpt = load_checkpoint(ckpt_path)
+        scene.sim = type(scene.sim)(scene.model, dt=float(ckpt["dt"]), check_interval=scene.sim.check_interval)
+        extra = restore(scene.model, scene.state, scene.control, ckpt)
+        self.steps = extra.get("steps", self.steps)
+        self.wall_time_before_s = extra.get("wall_time_before_s", self.wall_time_before_s)
+        self.segments = extra.get("segments", self.segments) + 1
+        scene.steps = self.steps
+        scene.restore_persisted(extra)
+        scene.apply_controls()
+        self.folder = RunFolder(out)  # not claimed: a resumed run never removes files
+        self._open_products(resume=ckpt | {"extra": extra})
+        scene.log.info("resumed from %s at step %d", ckpt_path.name, int(ckpt["step"]))
+        return self._loop()
+
+    # -- pieces -------------------------------------------------------------------------------------
+    def _check_writers(self) -> None:
+        """Fail before anything is built when a product's writer is missing (not after hours)."""
+        if self.scene.config["vtk"]:
+            try:
+                import pyvista  # noqa: F401
+            except ImportError:
+                raise ValueError("vtk = true needs pyvista, which is not installed: install it or set vtk=false "
+                                 "(the HDF5 snapshots in run.h5 are written either way)") from None
+
+    def _wall_time(self) -> float:
+        """Wall time of the whole run so far, seconds: the earlier segments of a resumed run included."""
+        return self.wall_time_before_s + time.perf_counter() - self._t_start
+
+    def resolved_config(self) -> dict:
+        import warp as wp
+
+        scene = self.scene
+        return dict(scene.config) | dict(
+            scene=scene.name, code_version=__version__, code_commit=code_commit(), device_resolved=scene.device,
+            device_description=device_description(scene.device), warp_version=wp.__version__,
+            python=platform.python_version(), host=platform.node(),
+            units={p.name: p.unit for p in scene.params()},
+        )
+
+    def _open_products(self, resume: dict | None) -> None:
+        from gouge_warp.io.checkpoint import CheckpointManager
+        from gouge_warp.io.vtk import PvdCollection
+
+        scene, folder = self.scene, self.folder
+        scene.run_dir = folder.path
+        folder.open_log()
+        rows = None
+        if resume is None:
+            folder.write_config(self.resolved_config())
+            scene.log.info("scene %s: %s", scene.name, json.dumps(scene.model.summary(), default=str))
+            folder.write_series_units(scene.series_units())
+        else:
+            rows = int(resume["extra"]["series_rows"])
+        folder.open_series([o.name for o in scene.observables], keep_rows=rows)
+        if resume is None:
+            folder.create_run_file(self.resolved_config(), scene.model)
+        else:
+            folder.reopen_run_file(int(resume["step"]))
+        self.pvd = PvdCollection(folder.path) if scene.config["vtk"] else None
+        if resume is not None and self.pvd is not None:
+            self.pvd.drop_after(float(resume["time"]))
+        self.checkpoints = CheckpointManager(folder.path, every_seconds=scene.config["checkpoint_every_s"], keep=2)
+        if resume is not None:
+            self.checkpoints.mark(int(resume["step"]))
+        self.records = len(folder.series.rows)
+
+    def _snapshot(self) -> None:
+        from gouge_warp.io.vtk import write_vtk_snapshot
+
+        scene = self.scene
+        t = scene.state.time
+        damage = scene.damage.subgrain(scene.state)
+        if self.pvd is not None:
+            files = write_vtk_snapshot(self.folder.path, self.pvd.next_index, t, scene.model, scene.state, damage=damage)
+            self.pvd.add(t, files)
+        self.folder.run_file.write_snapshot(scene.model, scene.state, time=t, damage=damage)
+
+    def _checkpoint(self) -> None:
+        scene, run_file = self.scene, self.folder.run_file
+        run_file.write_events(scene.state.breakage_events(), scene.model, dt=scene.sim.dt)
+        run_file.flush()
+        extra = scene.persisted() | {"steps": self.steps, "wall_time_before_s": self._wall_time(),
+                                     "segments": self.segments, "series_rows": len(self.folder.series.rows)}
+        self.checkpoints.save(scene.model, scene.state, scene.control, extra, dt=scene.sim.dt)
+
+    def _record(self) -> dict:
+        """Measure, the row of observables, the phase change, what the scene does after."""
+        scene = self.scene
+        scene.measure()
+        row = {o.name: o.value(scene) for o in scene.observables}
+        phase = scene.current_phase()
+        if phase is not None and phase.ends is not None and phase.ends(scene):
+            scene.enter_phase(phase.next or scene.phase_after(phase.name))
+        scene.after_record()
+        return row
+
+    def _loop(self) -> dict:
+        from gouge_warp.io.progress import Progress
+
+        scene, folder = self.scene, self.folder
+        units = scene.series_units()
+        first = self.steps == 0
+        every = int(scene.config["snapshot_every"])
+        limit = scene.config["max_wall_time_s"]
+        max_steps = scene.config.get("max_steps")
+        try:
+            bar = Progress(phase=scene.name, disable=None if self.progress is None else not self.progress)
+            if first and every:
+                self._snapshot()
+            while not scene.done():
+                phase = scene.current_phase()
+                if phase is not None and phase.before_chunk is not None:
+                    phase.before_chunk(scene)
+                n = scene.steps_per_record
+                scene.sim.run(scene.state, scene.control, n)
+                self.steps += n
+                scene.steps = self.steps
+                first = False
+                row = self._record()
+                folder.series.append(row)
+                self.records += 1
+                folder.run_file.append_series({k: (float(v), units[k]) for k, v in row.items()},
+                                              step=scene.state.step, time=scene.state.time)
+                if every and self.records % every == 0:
+                    self._snapshot()
+                if self.checkpoints.due(scene.state.step):
+                    self._checkpoint()
+                if limit is not None and time.perf_counter() - self._t_start >= limit and not scene.done():
+                    bar.close()
+                    return self._stop(f"the wall-time limit (max_wall_time_s = {limit:g} s)")
+                if max_steps is not None and self.steps >= max_steps and not scene.done():
+                    bar.close()
+                    return self._stop(f"the step limit (max_steps = {max_steps})")
+                fraction = scene.progress_fraction()
+                if fraction > 0:  # the ETA comes from the scene's own measure of progress
+                    bar.set_total(int(self.steps / fraction))
+                bar.update(n, info=scene.progress_text())
+            bar.close()
+            if every:
+                self._snapshot()
+            return self._finish()
+        except BaseException:
+            scene.log.exception("run failed at step %d", self.steps)
+            folder.close(quiet=True)
+            if first:
+                folder.remove_own_files()
+            raise
+        finally:
+            folder.close_log()
+
+    def _finish(self) -> dict:
+        scene, folder = self.scene, self.folder
+        summary = scene.summary(folder.series) | dict(steps=self.steps, wall_time_s=self._wall_time(),
+                                                      run_segments=self.segments,
+                                                      device=device_description(scene.device))
+        folder.run_file.write_events(scene.state.breakage_events(), scene.model, dt=scene.sim.dt)
+        self._checkpoint()
+        folder.close()
+        scene.plots(folder.path, folder.series)
+        folder.write_summary(summary)
+        scene.log.info("finished: %s", json_text(summary, indent=None))
+        return summary
+
+    def _stop(self, why: str) -> dict:
+        """End this invocation at a wall-time or step limit: checkpoint, flush, plot what there is."""
+        scene, folder = self.scene, self.folder
+        self._checkpoint()
+        folder.close()
+        try:  # the curves so far; a scene whose plots need a later phase simply has none yet
+            scene.plots(folder.path, folder.series)
+        except Exception as exc:  # noqa: BLE001 - a plot must not lose the checkpoint just written
+            scene.log.warning("plots of the partial run failed: %s", exc)
+        scene.log.info("stopped at %s at step %d, t = %.6g s; "
+                       "continue with: gouge-warp resume %s", why, scene.state.step, scene.state.time, folder.path)
+        return dict(stopped=True, steps=self.steps, time=scene.state.time, wall_time_s=self._wall_time(),
+                    run_segments=self.segments, resume_command=f"gouge-warp resume {folder.path}")
+
+
+def run_scene(scene, out: str | Path, progress: bool | None = None) -> dict:
+    """Build ``scene`` and run it to its end in the run folder ``out``; returns the summary."""
+    return Runner(scene, progress).run(out)
+
+
+# run control only: the physics is the saved one. The device may change (a run started on a CPU
+# core goes on on a GPU, or back): it moves the result only by the order of the atomics.
+RESUME_OVERRIDES = ("max_wall_time_s", "max_steps", "checkpoint_every_s", "device")
+
+
+def resume_run(run_dir: Path, progress: bool | None = None, overrides: dict | None = None) -> int:
+    """``gouge-warp resume DIR``: continue a run from its last good checkpoint."""
+    from gouge_warp.config import resolve
+    from gouge_warp.io.checkpoint import latest_checkpoint
+
+    from . import scene_class
+
+    run_dir = Path(run_dir)
+    if not (run_dir / "config.json").exists():
+        raise ValueError(f"{run_dir} is not a run folder (no config.json)")
+    if (run_dir / "summary.json").exists():
+        print(f"{run_dir}: the run is already finished (summary.json exists); nothing to do")
+        return 0
+    ckpt = latest_checkpoint(run_dir)
+    if ckpt is None:
+        raise ValueError(f"{run_dir} has no valid checkpoint to resume from; run it again with gouge-warp run")
+    saved = json.loads((run_dir / "config.json").read_text())
+    cls = scene_class(saved["scene"])
+    names = {p.name for p in cls.params()}
+    bad = sorted(set(overrides or {}) - set(RESUME_OVERRIDES))
+    if bad:
+        raise ValueError(f"resume can change only {', '.join(RESUME_OVERRIDES)}; not {', '.join(bad)}")
+    cfg = resolve(cls.params(), {k: v for k, v in saved.items() if k in names}, None, overrides)
+    cfg["preset"] = saved.get("preset")
+    summary = Runner(cls(cfg), progress).resume(run_dir, ckpt)
+    print(json.dumps({k: v for k, v in summary.items() if not isinstance(v, dict)}, indent=1, default=str))
+    return 0
