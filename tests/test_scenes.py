@@ -215,3 +215,48 @@ def test_stiff_oedometer_case_runs_past_the_strain_where_it_tripped_the_overlap_
     summary = run_scene(OedometerScene(cfg), tmp_path / "stiff", progress=False)
     assert summary["zero_load_confirmed"] and summary["final_strain"] >= 0.015
     assert summary["final_stress_pa"] > 0
+
+
+def test_the_committed_oedometer_reference_checkpoint_still_resumes(tmp_path):
+    """docs/results/oedometer-reference-cpu (step 939 358, written before the Runner) resumes with
+    the current scene code: the scene's persisted attributes kept their names and meaning."""
+    import shutil
+    from pathlib import Path
+
+    src = Path(__file__).resolve().parents[1] / "docs" / "results" / "oedometer-reference-cpu"
+    run = tmp_path / "oed"
+    shutil.copytree(src, run)
+    rows_before = len((run / "series.csv").read_text().splitlines())
+    assert resume_run(run, progress=False, overrides={"max_steps": 939_400, "device": "cpu"}) == 0
+    log = (run / "run.log").read_text()
+    assert "resumed from ckpt_000939358.h5 at step 939358" in log and "stopped at the step limit" in log
+    assert len((run / "series.csv").read_text().splitlines()) == rows_before + 1  # one more record
+
+
+def test_the_registry_imports_every_scene_and_fails_loudly(monkeypatch):
+    import importlib
+    import sys
+
+    import gouge_warp.scenarios as scenarios
+
+    assert sorted(scenarios.registry()) == ["brazilian", "oedometer", "shear"]
+    monkeypatch.setitem(sys.modules, "gouge_warp.scenarios.shear", None)  # an import that fails
+    with pytest.raises(ImportError):
+        importlib.reload(scenarios)
+    monkeypatch.undo()
+    importlib.reload(scenarios)
+    with pytest.raises(ValueError, match=r"unknown scene 'shaer' \(choose from brazilian, oedometer, shear\)"):
+        scenarios.scene_class("shaer")
+
+
+def test_shared_helpers_number_list_and_to_jsonable():
+    from gouge_warp.jsonable import to_jsonable
+    from gouge_warp.scenarios.building import number_list
+
+    assert number_list("0.5e-3, 0,1.5e-3", "map_displacements") == [0.0, 0.5e-3, 1.5e-3]
+    assert number_list("", "map_strains") == []
+    with pytest.raises(ValueError, match=r"map_strains must be comma-separated numbers, got '0.02;0.04'"):
+        number_list("0.02;0.04", "map_strains")
+    value = to_jsonable({"a": np.float64("nan"), 2: (np.int32(3), np.arange(2)), "c": {"d": float("inf")}})
+    assert value == {"a": None, "2": [3, [0, 1]], "c": {"d": None}}
+    assert json.dumps(value, allow_nan=False)  # standard JSON
