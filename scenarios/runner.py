@@ -169,7 +169,8 @@ class Runner:
         t = scene.state.time
         damage = scene.damage.subgrain(scene.state)
         if self.pvd is not None:
-            files = write_vtk_snapshot(self.folder.path, self.pvd.next_index, t, scene.model, scene.state, damage=damage)
+            files = write_vtk_snapshot(self.folder.path, self.pvd.next_index, t, scene.model, scene.state,
+                                       damage=damage)
             self.pvd.add(t, files)
         self.folder.run_file.write_snapshot(scene.model, scene.state, time=t, damage=damage)
 

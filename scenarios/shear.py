@@ -104,7 +104,7 @@ class ShearScene(Scene):
     )
     phases = (
         Phase("approach", "the top block moves down at approach_velocity",
-              ends=lambda s: s.sigma >= 0.01 * s.config["normal_stress"], enter=None),
+              ends=lambda s: s.sigma >= 0.01 * s.config["normal_stress"]),
         Phase("ramp", "the servo drives the top block; its target grows linearly to normal_stress over ramp_time",
               enter=lambda s: s._servo_on(), before_chunk=lambda s: s._ramp_target(),
               ends=lambda s: s.t_phase >= s.config["ramp_time"]),
