@@ -157,6 +157,30 @@ def build(precision: str, bonded: bool):
         info: S.StepInfo,
     ):
         i = wp.tid()
+        # the arrays of the slot loop as locals: on the CPU an array read through a struct
+        # argument inside a loop costs more than one through a local (about 5 % of this kernel)
+        cand_partner = cand.partner
+        cand_gap = cand.gap
+        cand_normal = cand.normal
+        cand_arm_b = cand.arm_b
+        cand_xi = cand.xi
+        cand_tangential = cand.tangential
+        cand_lc = cand.lc
+        cand_bond = cand.bond
+        history_partner = history.partner
+        history_tangential = history.tangential
+        history_bond = history.bond
+        history_fn = history.fn
+        history_ft = history.ft
+        history_lc = history.lc
+        history_gap = history.gap
+        body_qd = body.qd
+        body_f = body.f
+        bonds_lc = bonds.lc
+        bonds_gap0 = bonds.gap0
+        bonds_xi0 = bonds.xi0
+        bonds_intact = bonds.intact
+        bodies_inv_mass = bodies.inv_mass
         slots = law.slots
         a = contour.node_body[i]
         ip = contour.node_prev[i]
@@ -164,50 +188,50 @@ def build(precision: str, bonded: bool):
         len_prev = contour.seg_length[ip]
         len_next = contour.seg_length[i]
         arm_a = frames.offset[i]
-        qda = body.qd[a]
+        qda = body_qd[a]
         zero = scalar(0.0)
         for k in range(slots):
             sl = i * slots + k
-            b = cand.partner[sl]
-            history.partner[sl] = b
+            b = cand_partner[sl]
+            history_partner[sl] = b
             if b < 0:  # an empty slot
-                history.bond[sl] = -1
-                history.tangential[sl] = zero
-                history.fn[sl] = zero
-                history.ft[sl] = zero
-                history.lc[sl] = zero
-                history.gap[sl] = zero
+                history_bond[sl] = -1
+                history_tangential[sl] = zero
+                history_fn[sl] = zero
+                history_ft[sl] = zero
+                history_lc[sl] = zero
+                history_gap[sl] = zero
                 continue
-            lc_free = free_contact_length(cand.lc[sl], cand.partner, ip, inx, len_prev, len_next, slots, b)
+            lc_free = free_contact_length(cand_lc[sl], cand_partner, ip, inx, len_prev, len_next, slots, b)
             lc = lc_free
-            gap = cand.gap[sl]
-            n = cand.normal[sl]
+            gap = cand_gap[sl]
+            n = cand_normal[sl]
             tang = vec2(-n[1], n[0])
             # One contact point C, midway between P and its projection on B: velocities are
             # compared and the force pair is applied there, so a rigid co-rotation of A and B
             # loads no spring and the pair exerts no net torque (angular momentum is conserved).
             half = scalar(0.5) * gap * n
             arm_ca = arm_a - half
-            arm_b = cand.arm_b[sl] + half
-            vrel = point_velocity(qda, arm_ca) - point_velocity(body.qd[b], arm_b)
+            arm_b = cand_arm_b[sl] + half
+            vrel = point_velocity(qda, arm_ca) - point_velocity(body_qd[b], arm_b)
             vn = wp.dot(vrel, n)
             vt = wp.dot(vrel, tang)
-            delta_t = cand.tangential[sl] + vt * dt
-            m_eff = scalar(1.0) / (bodies.inv_mass[a] + bodies.inv_mass[b])
+            delta_t = cand_tangential[sl] + vt * dt
+            m_eff = scalar(1.0) / (bodies_inv_mass[a] + bodies_inv_mass[b])
             sigma_n = zero
             sigma_t = zero
             k_norm = law.k_n
             active = int(0)
             sliding = int(0)
-            bond = cand.bond[sl]
+            bond = cand_bond[sl]
             intact = int(0)
             if wp.static(bonded):
                 if bond >= 0:
                     intact = 1
-                    lc = bonds.lc[bond]
+                    lc = bonds_lc[bond]
                     # gaps are measured from the bond's reference gap: a freshly bonded grain
                     # starts exactly stress-free
-                    g = gap - bonds.gap0[bond]
+                    g = gap - bonds_gap0[bond]
                     if g > zero:
                         k_norm = law.k_bond
                     sigma_n = -k_norm * g
@@ -216,7 +240,7 @@ def build(precision: str, bonded: bool):
                     # A function of the two poses, it derives from a potential (the incremental
                     # sum of relative velocities in a turning frame does not, and an undamped
                     # vibrating grain crept up in energy with it).
-                    delta_t = cand.xi[sl] - bonds.xi0[bond]
+                    delta_t = cand_xi[sl] - bonds_xi0[bond]
                     sigma_t = law.k_t * delta_t
                     if -sigma_n > law.t_pass:
                         intact = 0
@@ -225,7 +249,7 @@ def build(precision: str, bonded: bool):
                         intact = 0
                         log_break(log, bond, int(BreakMode.SHEAR), info.step_index[0], info.status)
                     if intact == 0:
-                        bonds.intact[bond] = 0
+                        bonds_intact[bond] = 0
                         bond = -1
                     else:
                         active = 1
@@ -244,14 +268,14 @@ def build(precision: str, bonded: bool):
                     if (wp.atomic_or(info.status, 0, flag) & flag) == 0:
                         info.status[StatusEntry.BAD_BODY] = a
                         info.status[StatusEntry.BAD_STEP] = info.step_index[0]
-            history.tangential[sl] = delta_t
-            history.bond[sl] = bond
-            history.fn[sl] = fn
-            history.ft[sl] = ft
-            history.lc[sl] = lc
-            history.gap[sl] = gap
+            history_tangential[sl] = delta_t
+            history_bond[sl] = bond
+            history_fn[sl] = fn
+            history_ft[sl] = ft
+            history_lc[sl] = lc
+            history_gap[sl] = gap
             if active != 0:
-                scatter_pair_force(body.f, a, b, fn * n - ft * tang, arm_ca, arm_b)
+                scatter_pair_force(body_f, a, b, fn * n - ft * tang, arm_ca, arm_b)
 
     return contact_law
 

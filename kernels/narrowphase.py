@@ -191,6 +191,11 @@ def build(precision: str, periodic: bool):
         n_items = wp.min(grid.cell_count[cell], capacity)
         n_found = int(0)
         overflow = int(0)
+        # what the history says about a partner depends on the partner only: a cell lists a
+        # body's segments one after another, so it is looked up once per run of the same body
+        known_b = int(-1)
+        floor = scalar(0.0)
+        own_segment = int(-1)
         for j in range(n_items):
             s = grid.cell_items[cell * capacity + j]
             b = contour.node_body[s]
@@ -212,9 +217,11 @@ def build(precision: str, periodic: bool):
             # end of B's edge: the first tangential micro-slip would take it off the edge and
             # break the bond for nothing, so bonded partners are projected on the edge's line.
             tol = scalar(PROJECTION_TOLERANCE)
-            floor, own_segment = known_partner(history.partner, history.gap, history.bond, bonds.intact,
-                                               bonds.segment, base, b, slots, det.new_contact_limit,
-                                               det.penetration_limit)
+            if b != known_b:
+                floor, own_segment = known_partner(history.partner, history.gap, history.bond, bonds.intact,
+                                                   bonds.segment, base, b, slots, det.new_contact_limit,
+                                                   det.penetration_limit)
+                known_b = b
             # An intact bond stays on the segment it was made on: at a vertex where three
             # subgrains meet, B's other edge through the same point is nearer in |gap| as soon
             # as the face is loaded, and the bond would jump there (softer, sheared, weaker).
