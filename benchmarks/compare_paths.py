@@ -132,6 +132,8 @@ def main() -> int:
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--cases", nargs="*", default=[c[0] for c in CASES])
     ap.add_argument("--work", type=Path, default=None, help="keep the run folders here")
+    ap.add_argument("--report", type=Path, default=ROOT / "benchmarks" / "results" / "compare_paths.json",
+                    help="where the JSON report goes")
     args = ap.parse_args()
     work = args.work or Path(tempfile.mkdtemp(prefix="compare_paths_"))
     paths = {}
@@ -155,7 +157,7 @@ def main() -> int:
                                      state_sha256=state_fingerprint(newest_checkpoint(runs["new"])))
         print(f"{name}: {'bit-identical' if not diffs else f'{len(diffs)} differences: ' + '; '.join(diffs[:5])}",
               flush=True)
-    dest = ROOT / "benchmarks" / "results" / "compare_paths.json"
+    dest = args.report
     dest.write_text(json.dumps(report, indent=1) + "\n")
     print(f"wrote {dest}; run folders in {work}")
     return 0 if ok else 1

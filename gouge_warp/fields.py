@@ -5,7 +5,7 @@ of depth (forces N/m, stresses Pa). Contacts are two-pass: a node of A touching 
 fills one of A's node slots, and B's nodes touching A fill B's slots, so every sum below runs
 over both passes. A slot's force on A is ``fn n - ft t`` with n its contact normal (pointing
 from B toward A), t = (-n_y, n_x) and fn compression positive; B receives the opposite force at
-the projection point ``c_arm_b`` (relative to B's centroid).
+the projection point ``candidate_arm_b`` (relative to B's centroid).
 
 Equivalent stress of a subgrain (the Love-Weber average): sigma_ij = (1/A) sum_c f_i x_j over
 every contact force f acting on the body at its arm x from the centroid (both passes), with A

@@ -35,3 +35,16 @@ def to_jsonable(value):
 def json_text(data, indent: int | None = 2) -> str:
     """``data`` as JSON text (see to_jsonable); what it cannot convert is written with str()."""
     return json.dumps(to_jsonable(data), indent=indent, default=str)
+
+
+def numpy_default(o):
+    """A ``json.dumps(default=...)`` hook for the files whose JSON must read back as written
+    (checkpoint extras, run.h5 attributes): numpy scalars and arrays become numbers and lists,
+    non-finite floats stay as ``json`` writes them (NaN restores as NaN); anything else raises
+    TypeError."""
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"{type(o).__name__} is not JSON-serialisable")
+

@@ -12,7 +12,7 @@ Units: SI throughout (m, kg per metre of depth, s, N per metre of depth, Pa).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from types import SimpleNamespace
 
 import numpy as np
@@ -312,9 +312,11 @@ TABLES = (
     Table("bond_body_b", "1", "partner body of the bond", "bond_body_b"),
 )
 
-# Device arrays of the Model (static during a run); the *0 arrays are the initial values a
-# State clones. Bond arrays have one row when there are no bonds (Warp needs a non-empty array).
-FIELDS = (
+# Device arrays of the Model (static during a run; never checkpointed: a run rebuilds its model
+# from the configuration and checks it against the checkpoint's fingerprint); the *0 arrays are
+# the initial values a State clones. Bond arrays have one row when there are no bonds (Warp
+# needs a non-empty array).
+FIELDS = tuple(replace(f, checkpoint=False) for f in (
     Field("body_inv_mass", "scalar", "n_bodies", "1/(kg/m)", "inverse mass, 0 for walls"),
     Field("body_inv_inertia", "scalar", "n_bodies", "1/(kg m)", "inverse polar inertia, 0 for walls"),
     Field("body_kinematic", "int32", "n_bodies", "1", "1 for walls"),
@@ -337,7 +339,7 @@ FIELDS = (
     Field("slot_partner0", "int32", "n_slots", "1", "initial slots: the intact bonds pre-filled"),
     Field("slot_bond0", "int32", "n_slots", "1", "initial slots' bond ids"),
     Field("bond_intact0", "int32", "n_bond_rows", "1", "initial bond flags (all intact)"),
-)
+))
 
 
 class Model:
@@ -519,22 +521,24 @@ class Model:
         self._put("body_q0", self.q0_np)
         self._put("body_qd0", self.qd0_np)
         S = structs_for(self.precision)
-        s = T.scalar
-        c = self.law.kernel_constants()
+        scalar = T.scalar
+        constants = self.law.kernel_constants()
         self.data = SimpleNamespace(
             contour=fill(S.Contour(), node_body=self.node_body, node_prev=self.node_prev, node_next=self.node_next,
                          node_local=self.node_local, node_normal_local=self.node_normal_local,
                          seg_active=self.seg_active, seg_length=self.seg_length),
             bodies=fill(S.Bodies(), inv_mass=self.body_inv_mass, inv_inertia=self.body_inv_inertia,
                         kinematic=self.body_kinematic, radius=self.body_radius),
-            detection=fill(detection_struct(self.precision)(), slots=self.slots, detection=s(self.detection),
-                           penetration_limit=s(self.penetration_limit), new_contact_limit=s(self.new_contact_limit),
-                           tie_eps=s(TIE_EPS), period=s(self.period)),
-            law=fill(law_struct(self.precision)(), slots=self.slots, k_n=s(c["k_n"]), k_t=s(c["k_t"]), mu=s(c["mu"]),
-                     gamma=s(c["gamma"]), k_bond=s(c["k_bond"]), t_pass=s(c["t_pass"]), c_pass=s(c["c_pass"]),
-                     overlap_limit=s(self.overlap_limit)),
+            detection=fill(detection_struct(self.precision)(), slots=self.slots, detection=scalar(self.detection),
+                           penetration_limit=scalar(self.penetration_limit),
+                           new_contact_limit=scalar(self.new_contact_limit), tie_eps=scalar(TIE_EPS),
+                           period=scalar(self.period)),
+            law=fill(law_struct(self.precision)(), slots=self.slots,
+                     **{k: scalar(constants[k]) for k in ("k_n", "k_t", "mu", "gamma", "k_bond", "t_pass", "c_pass")},
+                     overlap_limit=scalar(self.overlap_limit)),
             motion=fill(control_structs(self.precision)[1](), gravity=T.vec2(*self.gravity),
-                        period_x0=s(self.period_x0), period=s(self.period), runaway_step=s(self.runaway_step)),
+                        period_x0=scalar(self.period_x0), period=scalar(self.period),
+                        runaway_step=scalar(self.runaway_step)),
         )
         # the node frames at the initial poses, by the kernel a step uses (bit for bit the same)
         from .kernels.integrate import build as integrate_kernels

@@ -10,7 +10,7 @@ The grid is rebuilt when any body has moved (centroid shift plus radius times ro
 than half the skin since the last build. The decision is taken on the device (a flag), so the
 step needs no host read and can be captured in a CUDA graph.
 
-Cells store segment ids in fixed-capacity rows; a full row sets STATUS_CELL_OVERFLOW and the
+Cells store segment ids in fixed-capacity rows; a full row sets Status.CELL_OVERFLOW and the
 count keeps growing so the host can report the capacity that was needed.
 """
 
@@ -70,7 +70,7 @@ def build(precision: str, periodic: bool):
             grid.rebuild_flag[0] = 1
 
     @wp.kernel(module="unique")
-    def grid_clear(n_bodies: int, body_q: wp.array(dtype=T.vec3), grid: Grid, status: wp.array(dtype=wp.int32)):
+    def grid_clear(n_bodies: int, body_q: wp.array(dtype=T.vec3), grid: Grid):
         """On a rebuild: empty every cell and remember the poses of this build."""
         i = wp.tid()
         if grid.rebuild_flag[0] == 0:
@@ -79,23 +79,21 @@ def build(precision: str, periodic: bool):
             grid.cell_count[i] = 0
         if i < n_bodies:
             grid.build_q[i] = body_q[i]
-        if i == 0:
-            status[StatusEntry.REBUILDS] = status[StatusEntry.REBUILDS] + 1
 
     @wp.kernel(module="unique")
     def grid_bin(contour: S.Contour, body_q: wp.array(dtype=T.vec3), frames: S.NodeFrames, grid: Grid,
                  status: wp.array(dtype=wp.int32)):
-        """On a rebuild: list segment s in every cell its inflated bounding box covers."""
-        s = wp.tid()
+        """On a rebuild: list segment seg in every cell its inflated bounding box covers."""
+        seg = wp.tid()
         if grid.rebuild_flag[0] == 0:
             return
-        if contour.seg_active[s] == 0:
+        if contour.seg_active[seg] == 0:
             return
-        b = contour.node_body[s]
+        b = contour.node_body[seg]
         q = body_q[b]
-        c = vec2(q[0], q[1])
-        p0 = c + frames.offset[s]
-        p1 = c + frames.offset[contour.node_next[s]]
+        centroid = vec2(q[0], q[1])
+        p0 = centroid + frames.offset[seg]
+        p1 = centroid + frames.offset[contour.node_next[seg]]
         inflate = grid.inflate
         lo = wp.min(p0, p1) - vec2(inflate, inflate) - grid.origin
         hi = wp.max(p0, p1) + vec2(inflate, inflate) - grid.origin
@@ -122,7 +120,7 @@ def build(precision: str, periodic: bool):
                 cell = iy * nx + cx
                 k = wp.atomic_add(grid.cell_count, cell, 1)
                 if k < capacity:
-                    grid.cell_items[cell * capacity + k] = s
+                    grid.cell_items[cell * capacity + k] = seg
                 else:
                     wp.atomic_or(status, 0, int(Status.CELL_OVERFLOW))
                     wp.atomic_max(status, StatusEntry.NEEDED_CELL, k + 1)
@@ -141,7 +139,7 @@ def launch(model, state, record: bool = False) -> list:
     body_q = state.body_q
     args = [
         (check, model.n_bodies, [d.bodies, body_q, grid]),
-        (clear, max(model.n_cells, model.n_bodies), [model.n_bodies, body_q, grid, state.status]),
+        (clear, max(model.n_cells, model.n_bodies), [model.n_bodies, body_q, grid]),
         (binning, model.n_nodes, [d.contour, body_q, state.frames_data(), grid, state.status]),
     ]
     cmds = [wp.launch(k, dim=n, inputs=i, device=model.device, record_cmd=record) for k, n, i in args]

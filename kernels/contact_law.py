@@ -191,39 +191,39 @@ def build(precision: str, bonded: bool):
         qda = body_qd[a]
         zero = scalar(0.0)
         for k in range(slots):
-            sl = i * slots + k
-            b = cand_partner[sl]
-            history_partner[sl] = b
+            slot = i * slots + k
+            b = cand_partner[slot]
+            history_partner[slot] = b
             if b < 0:  # an empty slot
-                history_bond[sl] = -1
-                history_tangential[sl] = zero
-                history_fn[sl] = zero
-                history_ft[sl] = zero
-                history_lc[sl] = zero
-                history_gap[sl] = zero
+                history_bond[slot] = -1
+                history_tangential[slot] = zero
+                history_fn[slot] = zero
+                history_ft[slot] = zero
+                history_lc[slot] = zero
+                history_gap[slot] = zero
                 continue
-            lc_free = free_contact_length(cand_lc[sl], cand_partner, ip, inx, len_prev, len_next, slots, b)
+            lc_free = free_contact_length(cand_lc[slot], cand_partner, ip, inx, len_prev, len_next, slots, b)
             lc = lc_free
-            gap = cand_gap[sl]
-            n = cand_normal[sl]
+            gap = cand_gap[slot]
+            n = cand_normal[slot]
             tang = vec2(-n[1], n[0])
             # One contact point C, midway between P and its projection on B: velocities are
             # compared and the force pair is applied there, so a rigid co-rotation of A and B
             # loads no spring and the pair exerts no net torque (angular momentum is conserved).
             half = scalar(0.5) * gap * n
             arm_ca = arm_a - half
-            arm_b = cand_arm_b[sl] + half
+            arm_b = cand_arm_b[slot] + half
             vrel = point_velocity(qda, arm_ca) - point_velocity(body_qd[b], arm_b)
             vn = wp.dot(vrel, n)
             vt = wp.dot(vrel, tang)
-            delta_t = cand_tangential[sl] + vt * dt
+            delta_t = cand_tangential[slot] + vt * dt
             m_eff = scalar(1.0) / (bodies_inv_mass[a] + bodies_inv_mass[b])
             sigma_n = zero
             sigma_t = zero
             k_norm = law.k_n
             active = int(0)
             sliding = int(0)
-            bond = cand_bond[sl]
+            bond = cand_bond[slot]
             intact = int(0)
             if wp.static(bonded):
                 if bond >= 0:
@@ -240,7 +240,7 @@ def build(precision: str, bonded: bool):
                     # A function of the two poses, it derives from a potential (the incremental
                     # sum of relative velocities in a turning frame does not, and an undamped
                     # vibrating grain crept up in energy with it).
-                    delta_t = cand_xi[sl] - bonds_xi0[bond]
+                    delta_t = cand_xi[slot] - bonds_xi0[bond]
                     sigma_t = law.k_t * delta_t
                     if -sigma_n > law.t_pass:
                         intact = 0
@@ -268,12 +268,12 @@ def build(precision: str, bonded: bool):
                     if (wp.atomic_or(info.status, 0, flag) & flag) == 0:
                         info.status[StatusEntry.BAD_BODY] = a
                         info.status[StatusEntry.BAD_STEP] = info.step_index[0]
-            history_tangential[sl] = delta_t
-            history_bond[sl] = bond
-            history_fn[sl] = fn
-            history_ft[sl] = ft
-            history_lc[sl] = lc
-            history_gap[sl] = gap
+            history_tangential[slot] = delta_t
+            history_bond[slot] = bond
+            history_fn[slot] = fn
+            history_ft[slot] = ft
+            history_lc[slot] = lc
+            history_gap[slot] = gap
             if active != 0:
                 scatter_pair_force(body_f, a, b, fn * n - ft * tang, arm_ca, arm_b)
 

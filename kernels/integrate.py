@@ -10,10 +10,12 @@ The kernel also: keeps the last step's resultant force per body (the wall reacti
 record) and its running sum (for means over a record), zeroes the accumulator for the next
 step, wraps positions across a periodic seam and flags non-finite or runaway bodies. Then the
 node frames follow the new poses, and ``finish_step`` (one thread) does the step's
-housekeeping: it lowers the broadphase's rebuild flag and advances the device step counter and
-clock. That kernel ends the step rather than beginning the next one: every kernel of a step
-reads the number of the step it is working on (breakage events and error messages carry it),
-and the first step of a fresh or restored state must see the rebuild flag raised.
+housekeeping: it counts a grid rebuild, lowers the broadphase's rebuild flag and advances the
+device step counter and clock. That kernel ends the step rather than beginning the next one:
+every kernel of a step reads the number of the step it is working on (breakage events and
+error messages carry it), and the first step of a fresh state must see the rebuild flag its
+State was made with (raised: no grid exists yet; a restored state carries its saved grid and
+flag).
 """
 
 
@@ -164,7 +166,10 @@ def build(precision: str, periodic: bool):
 
     @wp.kernel(module="unique")
     def finish_step(dt: scalar, grid: Grid, info: S.StepInfo):
-        """The step's housekeeping, one thread: the grid is built for this step; count it."""
+        """The step's housekeeping, one thread: count a grid rebuild, lower the flag, advance
+        the step counter and the clock."""
+        if grid.rebuild_flag[0] != 0:
+            info.status[StatusEntry.REBUILDS] = info.status[StatusEntry.REBUILDS] + 1
         grid.rebuild_flag[0] = 0
         info.step_index[0] = info.step_index[0] + 1
         info.sim_time[0] = info.sim_time[0] + dt

@@ -126,39 +126,45 @@ def build(precision: str, periodic: bool):
         return slot, n_found
 
     @wp.func
-    def carry_history(cand: Candidates, history: S.Slots, bonds: S.Bonds, base: int, n_found: int, slots: int):
+    def carry_history(cand_partner: wp.array(dtype=wp.int32), cand_tangential: wp.array(dtype=scalar),
+                      cand_lc: wp.array(dtype=scalar), cand_bond: wp.array(dtype=wp.int32),
+                      slot_partner: wp.array(dtype=wp.int32), slot_tangential: wp.array(dtype=scalar),
+                      slot_lc: wp.array(dtype=scalar), slot_gap: wp.array(dtype=scalar),
+                      slot_bond: wp.array(dtype=wp.int32), bond_intact: wp.array(dtype=wp.int32), base: int,
+                      n_found: int, slots: int):
         """Copy last step's tangential gap, contact length (loaded contacts only) and intact
         bond of the same partner into this step's candidates."""
         for k in range(n_found):
-            cand.tangential[base + k] = scalar(0.0)
-            cand.lc[base + k] = scalar(0.0)
-            cand.bond[base + k] = -1
-            b = cand.partner[base + k]
+            cand_tangential[base + k] = scalar(0.0)
+            cand_lc[base + k] = scalar(0.0)
+            cand_bond[base + k] = -1
+            b = cand_partner[base + k]
             for m in range(slots):
-                if history.partner[base + m] == b:
-                    cand.tangential[base + k] = history.tangential[base + m]
-                    if history.gap[base + m] < scalar(0.0):
+                if slot_partner[base + m] == b:
+                    cand_tangential[base + k] = slot_tangential[base + m]
+                    if slot_gap[base + m] < scalar(0.0):
                         # a loaded contact keeps its contact length (see contact_law.py)
-                        cand.lc[base + k] = history.lc[base + m]
-                    bond = history.bond[base + m]
+                        cand_lc[base + k] = slot_lc[base + m]
+                    bond = slot_bond[base + m]
                     if bond >= 0:
-                        if bonds.intact[bond] != 0:
-                            cand.bond[base + k] = bond
+                        if bond_intact[bond] != 0:
+                            cand_bond[base + k] = bond
 
     @wp.func
-    def break_lost_bonds(cand: Candidates, history: S.Slots, bonds: S.Bonds, log: S.EventLog, base: int,
-                         n_found: int, slots: int, step: int, status: wp.array(dtype=wp.int32)):
+    def break_lost_bonds(cand_bond: wp.array(dtype=wp.int32), slot_partner: wp.array(dtype=wp.int32),
+                         slot_bond: wp.array(dtype=wp.int32), bond_intact: wp.array(dtype=wp.int32), log: S.EventLog,
+                         base: int, n_found: int, slots: int, step: int, status: wp.array(dtype=wp.int32)):
         """An intact bond whose contact was not found this step is broken for good (LOST)."""
         for m in range(slots):
-            bond = history.bond[base + m]
-            if history.partner[base + m] >= 0 and bond >= 0:
-                if bonds.intact[bond] != 0:
+            bond = slot_bond[base + m]
+            if slot_partner[base + m] >= 0 and bond >= 0:
+                if bond_intact[bond] != 0:
                     kept = int(0)
                     for k in range(n_found):
-                        if cand.bond[base + k] == bond:
+                        if cand_bond[base + k] == bond:
                             kept = 1
                     if kept == 0:
-                        bonds.intact[bond] = 0
+                        bond_intact[bond] = 0
                         log_break(log, bond, int(BreakMode.LOST), step, status)
 
     @wp.kernel(module="unique")
@@ -197,8 +203,8 @@ def build(precision: str, periodic: bool):
         floor = scalar(0.0)
         own_segment = int(-1)
         for j in range(n_items):
-            s = grid.cell_items[cell * capacity + j]
-            b = contour.node_body[s]
+            seg = grid.cell_items[cell * capacity + j]
+            b = contour.node_body[seg]
             if b == a:
                 continue
             if kin_a != 0 and bodies.kinematic[b] != 0:
@@ -206,12 +212,12 @@ def build(precision: str, periodic: bool):
             qb = body_q[b]
             # Relative coordinates first (float64 centroid difference), then the small offsets:
             # gaps of 1e-9 m stay resolved at mm distances from the origin.
-            d0 = vec2(qb[0] - qa[0], qb[1] - qa[1]) + frames.offset[s] - arm_a
+            d0 = vec2(qb[0] - qa[0], qb[1] - qa[1]) + frames.offset[seg] - arm_a
             if wp.static(periodic):
                 d0 = vec2(d0[0] - det.period * wp.round(d0[0] / det.period), d0[1])
-            e = frames.offset[contour.node_next[s]] - frames.offset[s]
-            len2 = wp.dot(e, e)
-            t = -wp.dot(d0, e) / len2
+            edge = frames.offset[contour.node_next[seg]] - frames.offset[seg]
+            len2 = wp.dot(edge, edge)
+            t = -wp.dot(d0, edge) / len2
             # A node sitting on a vertex of B (shared vertices of a tessellated grain) must not
             # fall between B's two segments through round-off. A node bonded to B sits at the
             # end of B's edge: the first tangential micro-slip would take it off the edge and
@@ -226,7 +232,7 @@ def build(precision: str, periodic: bool):
             # subgrains meet, B's other edge through the same point is nearer in |gap| as soon
             # as the face is loaded, and the bond would jump there (softer, sheared, weaker).
             if own_segment >= 0:
-                if s != own_segment:
+                if seg != own_segment:
                     continue
                 tol = scalar(BONDED_PROJECTION_TOLERANCE)
             if t < -tol or t > scalar(1.0) + tol:
@@ -234,7 +240,7 @@ def build(precision: str, periodic: bool):
             if tol == scalar(PROJECTION_TOLERANCE):
                 t = wp.clamp(t, scalar(0.0), scalar(1.0))
             seg_len = wp.sqrt(len2)
-            tang = e / seg_len
+            tang = edge / seg_len
             nrm = vec2(tang[1], -tang[0])
             gap = -wp.dot(d0, nrm)
             if gap > det.detection:
@@ -254,19 +260,21 @@ def build(precision: str, periodic: bool):
             if slot >= 0:
                 if score < cand.score[base + slot]:
                     cand.score[base + slot] = score
-                    cand.segment[base + slot] = s
+                    cand.segment[base + slot] = seg
                     cand.gap[base + slot] = gap
                     cand.normal[base + slot] = nrm
                     # the contact point on B, relative to B's centroid
-                    cand.arm_b[base + slot] = frames.offset[s] + t * e
+                    cand.arm_b[base + slot] = frames.offset[seg] + t * edge
                     # the projection's distance along S from its first node (m): a bond's
                     # tangential gap is its change since the bond was made
                     cand.xi[base + slot] = t * seg_len
         if overflow > 0:
             wp.atomic_or(info.status, 0, int(Status.SLOT_OVERFLOW))
             wp.atomic_max(info.status, StatusEntry.NEEDED_SLOTS, n_found + overflow)
-        carry_history(cand, history, bonds, base, n_found, slots)
-        break_lost_bonds(cand, history, bonds, log, base, n_found, slots, info.step_index[0], info.status)
+        carry_history(cand.partner, cand.tangential, cand.lc, cand.bond, history.partner, history.tangential,
+                      history.lc, history.gap, history.bond, bonds.intact, base, n_found, slots)
+        break_lost_bonds(cand.bond, history.partner, history.bond, bonds.intact, log, base, n_found, slots,
+                         info.step_index[0], info.status)
 
     return narrowphase
 

@@ -3,8 +3,8 @@
 A checkpoint ``<run_dir>/checkpoints/ckpt_<step:09d>.h5`` holds:
 - ``/state/<field>``: every State history field (State.arrays(): poses, velocities, forces,
   contact slots and bond flags, breakage log, broadphase grid, step counter and clock);
-- ``/control/<field>``: the wall drives (wall_velocity, wall_mode, wall_force, wall_mass,
-  wall_damping, as Control's ``*_np`` arrays);
+- ``/control/<field>``: the wall drives (Control.FIELDS: wall_velocity, wall_mode, wall_force,
+  wall_mass, wall_damping, wall_follow_time, as Control's ``*_np`` host arrays);
 - ``/packing/<table>``: the model's static tables (contours, bodies, bonds), for reference;
 - attributes: ``dt`` (s), ``step``, ``time`` (s), ``extra_json`` (the scene's own state: phase,
   servo integrator, random generator, ... as JSON), ``fingerprint_json`` (counts and hashes of
@@ -33,6 +33,7 @@ import h5py
 import numpy as np
 
 from .. import __version__
+from ..jsonable import numpy_default
 from ..model import TABLES
 from ..state import HISTORY_FIELDS
 from .atomic import atomic_path
@@ -96,18 +97,12 @@ def check_fingerprint(model, ckpt: Mapping, source: str = "the checkpoint") -> N
 
 
 # -- JSON state of the scene ----------------------------------------------------------------------
-def _json_numpy(o):
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"checkpoint extra: {type(o).__name__} is not JSON-serialisable; store plain numbers, "
-                    f"strings, lists and dicts")
-
-
 def to_json(value) -> str:
     """JSON text of the scene's extra state (numpy scalars and arrays become numbers and lists)."""
-    return json.dumps(value, default=_json_numpy, sort_keys=True)
+    try:
+        return json.dumps(value, default=numpy_default, sort_keys=True)
+    except TypeError as e:
+        raise TypeError(f"checkpoint extra: {e}; store plain numbers, strings, lists and dicts") from None
 
 
 def generator_state(rng: np.random.Generator) -> dict:

@@ -24,6 +24,7 @@ import h5py
 import numpy as np
 
 from .. import __version__, fields
+from ..jsonable import numpy_default
 from ..kernels.types import BreakMode
 from ..model import TABLES
 
@@ -32,11 +33,11 @@ BREAK_MODES = {int(m): m.name.lower() for m in BreakMode}  # {1: "tension", 2: "
 
 
 def _json_default(o):
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    return str(o)
+    """numpy values as numbers and lists; anything else by its str() (configuration values)."""
+    try:
+        return numpy_default(o)
+    except TypeError:
+        return str(o)
 
 
 def config_json(config: Mapping) -> str:
