@@ -126,6 +126,27 @@ def build(precision: str, periodic: bool):
         return slot, n_found
 
     @wp.func
+    def beyond_reach(qa: vec3, qb: vec3, arm_a: vec2, radius_b: scalar, floor: scalar, own_segment: int,
+                     det: Detection):
+        """1 when no segment of body B can give node P a candidate: a candidate's projection
+        lies on a segment (within round-off), every point of which is within B's radius of its
+        centroid, and its |gap| is at most the detection distance or the depth the history
+        allows (-floor); so P farther than radius + that reach from B's centroid finds nothing.
+        A bonded partner (projected on its segment's line, up to half a segment beyond) is never
+        ruled out this way. The margin (1e-4 of the reach) keeps round-off from ruling out a
+        candidate the full test would keep, so the result is exactly that of testing every
+        segment."""
+        far = int(0)
+        if own_segment < 0:
+            dc = vec2(qb[0] - qa[0], qb[1] - qa[1]) - arm_a
+            if wp.static(periodic):
+                dc = vec2(dc[0] - det.period * wp.round(dc[0] / det.period), dc[1])
+            reach = (radius_b + wp.max(det.detection, -floor)) * scalar(1.0001)
+            if wp.dot(dc, dc) > reach * reach:
+                far = 1
+        return far
+
+    @wp.func
     def carry_history(cand_partner: wp.array(dtype=wp.int32), cand_tangential: wp.array(dtype=scalar),
                       cand_lc: wp.array(dtype=scalar), cand_bond: wp.array(dtype=wp.int32),
                       slot_partner: wp.array(dtype=wp.int32), slot_tangential: wp.array(dtype=scalar),
@@ -197,11 +218,13 @@ def build(precision: str, periodic: bool):
         n_items = wp.min(grid.cell_count[cell], capacity)
         n_found = int(0)
         overflow = int(0)
-        # what the history says about a partner depends on the partner only: a cell lists a
-        # body's segments one after another, so it is looked up once per run of the same body
+        # What the history says about a partner, and whether the partner is out of reach,
+        # depend on the partner only: a cell lists a body's segments one after another, so both
+        # are decided once per run of the same body.
         known_b = int(-1)
         floor = scalar(0.0)
         own_segment = int(-1)
+        out_of_reach = int(0)
         for j in range(n_items):
             seg = grid.cell_items[cell * capacity + j]
             b = contour.node_body[seg]
@@ -210,6 +233,14 @@ def build(precision: str, periodic: bool):
             if kin_a != 0 and bodies.kinematic[b] != 0:
                 continue
             qb = body_q[b]
+            if b != known_b:
+                floor, own_segment = known_partner(history.partner, history.gap, history.bond, bonds.intact,
+                                                   bonds.segment, base, b, slots, det.new_contact_limit,
+                                                   det.penetration_limit)
+                known_b = b
+                out_of_reach = beyond_reach(qa, qb, arm_a, bodies.radius[b], floor, own_segment, det)
+            if out_of_reach != 0:
+                continue
             # Relative coordinates first (float64 centroid difference), then the small offsets:
             # gaps of 1e-9 m stay resolved at mm distances from the origin.
             d0 = vec2(qb[0] - qa[0], qb[1] - qa[1]) + frames.offset[seg] - arm_a
@@ -223,11 +254,6 @@ def build(precision: str, periodic: bool):
             # end of B's edge: the first tangential micro-slip would take it off the edge and
             # break the bond for nothing, so bonded partners are projected on the edge's line.
             tol = scalar(PROJECTION_TOLERANCE)
-            if b != known_b:
-                floor, own_segment = known_partner(history.partner, history.gap, history.bond, bonds.intact,
-                                                   bonds.segment, base, b, slots, det.new_contact_limit,
-                                                   det.penetration_limit)
-                known_b = b
             # An intact bond stays on the segment it was made on: at a vertex where three
             # subgrains meet, B's other edge through the same point is nearer in |gap| as soon
             # as the face is loaded, and the bond would jump there (softer, sheared, weaker).

@@ -218,19 +218,24 @@ def test_stiff_oedometer_case_runs_past_the_strain_where_it_tripped_the_overlap_
 
 
 def test_the_committed_oedometer_reference_checkpoint_still_resumes(tmp_path):
-    """docs/results/oedometer-reference-cpu (step 939 358, written before the Runner) resumes with
-    the current scene code: the scene's persisted attributes kept their names and meaning."""
+    """docs/results/oedometer-reference-cpu (a partial CPU reference run, first written before the
+    Runner, continued since) resumes with the current scene code from its newest checkpoint: the
+    scene's persisted attributes kept their names and meaning."""
     import shutil
     from pathlib import Path
 
+    from gouge_warp.io.checkpoint import latest_checkpoint, load_checkpoint
+
     src = Path(__file__).resolve().parents[1] / "docs" / "results" / "oedometer-reference-cpu"
     run = tmp_path / "oed"
-    shutil.copytree(src, run)
-    rows_before = len((run / "series.csv").read_text().splitlines())
-    assert resume_run(run, progress=False, overrides={"max_steps": 939_400, "device": "cpu"}) == 0
+    shutil.copytree(src, run, ignore=shutil.ignore_patterns("*.tmp*"))
+    ckpt = load_checkpoint(latest_checkpoint(run))
+    step, rows_kept = int(ckpt["step"]), int(ckpt["extra"]["series_rows"])
+    steps_done = int(ckpt["extra"]["steps"])  # max_steps counts the scene's steps, all segments
+    assert resume_run(run, progress=False, overrides={"max_steps": steps_done + 40, "device": "cpu"}) == 0
     log = (run / "run.log").read_text()
-    assert "resumed from ckpt_000939358.h5 at step 939358" in log and "stopped at the step limit" in log
-    assert len((run / "series.csv").read_text().splitlines()) == rows_before + 1  # one more record
+    assert f"resumed from ckpt_{step:09d}.h5 at step {step}" in log and "stopped at the step limit" in log
+    assert len((run / "series.csv").read_text().splitlines()) == 1 + rows_kept + 1  # header, kept, one more
 
 
 def test_the_registry_imports_every_scene_and_fails_loudly(monkeypatch):
