@@ -162,9 +162,24 @@ case "${1:-main}" in
     done
     sleep 2; wait_until "${MAIN_END:-560}"
     progress; pack; pack_checkpoints ;;
+  check)
+    # a short lease: set up, the CUDA tests of this tree, a quick throughput; nothing in the background
+    nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$LOGS/gpu.txt" 2>&1
+    if ! PYTHONPATH=/tmp/gpusite python3 -c "import warp" 2>/dev/null; then
+      setup > "$LOGS/setup.log" 2>&1 || { cat "$LOGS/setup.log"; exit 1; }
+    fi
+    install_tree && env_on
+    echo "setup done at $(elapsed) s"
+    GOUGE_WARP_TEST_DEVICES=$DEV timeout $TESTS_T python3 -m pytest -q -p no:cacheprovider -k cuda tests/ \
+      > "$LOGS/tests.log" 2>&1
+    echo "tests rc=$? at $(elapsed) s"; tail -n 12 "$LOGS/tests.log"
+    timeout ${TP_T:-60} python3 benchmarks/throughput.py --device $DEV --n $TP_N --periodic no --steps 1000 \
+      --precision float64 --no-save > "$LOGS/throughput.log" 2>&1
+    echo "throughput rc=$? at $(elapsed) s"; grep "N=" "$LOGS/throughput.log"
+    pack ;;
   poll)
     cd /tmp/tree 2>/dev/null; env_on
     wait_until "${2:-560}"
     progress; pack ;;
-  *) echo "usage: gpu_session.sh main|poll [seconds]"; exit 2 ;;
+  *) echo "usage: gpu_session.sh main|refs|resume|check|poll [seconds]"; exit 2 ;;
 esac
