@@ -4,10 +4,12 @@ State holds, on the model's device:
 - body poses q = (x, y, theta) in m and rad, velocities qd = (vx, vy, omega) in m/s and rad/s,
   the force accumulator f = (fx, fy, torque) in N/m and N (per metre of depth) and the last
   step's resultant f_last (wall reactions are read from it);
-- contact history: per node, ``slots`` slots of (partner body, tangential gap in m, bond id),
-  plus the last step's contact forces (normal, tangential, N/m) and contact lengths (m);
+- the node frames (each node's offset from its centroid and its vertex normal, world axes);
 - bond flags (1 intact, 0 broken) and the breakage event log (bond id, step, mode);
-- the broadphase grid, the device step counter and clock, and the status word.
+- the device step counter and clock, the status word and the smallest gap so far;
+- ``contacts`` (gouge_warp/contacts.py): the broadphase grid, the contact history (per node,
+  ``slots`` slots of partner body, tangential gap, bond id, last forces, contact length and gap)
+  and this step's candidates.
 Every thread owns its own element (a body, a node's slots), so the step updates State in place.
 Every array is declared once (FIELDS, CONTROL_FIELDS, contacts.FIELDS) with its unit, length
 and whether a checkpoint holds it; allocation and checkpoints walk those tables.
