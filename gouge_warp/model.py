@@ -24,7 +24,7 @@ from .device import resolve_device
 from .errors import GeometryError
 from .kernels.contact_law import law_struct
 from .kernels.data import fill, structs_for
-from .kernels.integrate import control_structs
+from .kernels.integrate import control_structs, node_frames
 from .kernels.narrowphase import TIE_EPS, detection_struct
 from .kernels.types import STATUS_SIZE, types_for
 from .laws import ContactLaw
@@ -541,13 +541,9 @@ class Model:
                         runaway_step=scalar(self.runaway_step)),
         )
         # the node frames at the initial poses, by the kernel a step uses (bit for bit the same)
-        from .kernels.integrate import build as integrate_kernels
-
         self._put("node_offset0", np.zeros((self.n_nodes, 2)))
         self._put("node_normal0", np.zeros((self.n_nodes, 2)))
-        frames = fill(S.NodeFrames(), offset=self.node_offset0, normal=self.node_normal0)
-        wp.launch(integrate_kernels(self.precision, self.periodic)[1], dim=self.n_nodes,
-                  inputs=[self.data.contour, self.body_q0, frames], device=self.device)
+        node_frames(self, self.body_q0, fill(S.NodeFrames(), offset=self.node_offset0, normal=self.node_normal0))
 
     def _put(self, name: str, values) -> None:
         """Upload host values as the declared device field ``name``."""

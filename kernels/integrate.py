@@ -192,8 +192,13 @@ def launch(model, state, control, dt: float, record: bool = False) -> list:
     return cmds if record else []
 
 
-def update_node_frames(model, state) -> None:
-    """Node frames at the state's current poses (no step taken)."""
+def node_frames(model, body_q, frames) -> None:
+    """Node frames (a NodeFrames struct) at the poses ``body_q``, no step taken: the same kernel
+    a step runs, so the result is bit for bit what a step would give."""
     _, frames_kernel, _ = build(model.precision, model.periodic)
-    wp.launch(frames_kernel, dim=model.n_nodes, inputs=[model.data.contour, state.body_q, state.frames_data()],
-              device=model.device)
+    wp.launch(frames_kernel, dim=model.n_nodes, inputs=[model.data.contour, body_q, frames], device=model.device)
+
+
+def update_node_frames(model, state) -> None:
+    """A state's node frames at its current poses (after editing body_q by hand)."""
+    node_frames(model, state.body_q, state.frames_data())
