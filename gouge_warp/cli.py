@@ -72,7 +72,8 @@ def cmd_sweep(args) -> int:
 
     import csv
 
-    table = run_sweep(Path(args.file), Path(args.out), device=args.device, quiet=args.quiet, preset=args.preset)
+    table = run_sweep(Path(args.file), Path(args.out), device=args.device, quiet=args.quiet, preset=args.preset,
+                      workers=args.workers, scheduler=args.scheduler)
     with open(table) as f:
         return 1 if any(r["status"] != "ok" for r in csv.DictReader(f)) else 0
 
@@ -100,6 +101,10 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--preset", default=None, help="run the study from this preset instead of the file's "
                    "(e.g. small, to try a study on the CPU)")
     w.add_argument("--quiet", action="store_true")
+    w.add_argument("--workers", type=int, default=None, help="local Dask worker processes (default: one per GPU, "
+                   "or per CPU core; 0: run the cases here, one after the other)")
+    w.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on an existing Dask cluster (e.g. tcp://host:8786) instead of a local one")
     w.set_defaults(func=cmd_sweep)
     try:
         from gouge_warp.geometry import cli_sample

@@ -17,16 +17,25 @@ are presets: reference, grains20, grains40). ``plot.x`` may name a summary value
 An oedometer study plots the vertical stress and the damage at fixed strains across the sweep
 (``plot.strains``, default 0.02, 0.04, 0.06) and overlays every case's curves.
 
-Cases run one after the other (a later issue spreads them over a cluster); a case whose run
-folder already holds a summary.json is not run again, so an interrupted sweep resumes.
+Cases run on Dask: a LocalCluster on this machine by default (one worker process per GPU when
+the device is CUDA, each pinned to its GPU, else one per CPU core; listening on loopback only),
+or an existing cluster (``scheduler``: its address, e.g. one started by dask-jobqueue's
+SLURMCluster on a cluster's nodes). ``workers=0`` runs the cases one after the other in this
+process. Each case's folder holds ``case.json``, the SHA-256 key of its resolved configuration
+(run-control settings left out): a case whose folder holds a summary.json made from the same key
+is not run again, so an interrupted sweep resumes and a changed study reruns what changed. A case
+that fails is reported in the table while the others finish. The collected table is written as
+summary.csv and summary.h5.
 """
 
 from __future__ import annotations
 
 import csv
+import hashlib
 import itertools
 import json
 import math
+import os
 import shutil
 import tomllib
 from pathlib import Path
@@ -65,14 +74,118 @@ def case_name(case: dict, names: list[str]) -> str:
     return "_".join(f"{n}={case[n]:g}" if isinstance(case[n], float) else f"{n}={case[n]}" for n in names)
 
 
-def run_sweep(path: Path, out: Path, device: str | None = None, quiet: bool = False,
-              preset: str | None = None) -> Path:
+# settings that change how a case runs, not what it computes: not part of its key
+RUN_CONTROL = ("device", "max_wall_time_s", "max_steps", "checkpoint_every_s", "check_interval", "snapshot_every",
+               "vtk")
+
+
+def case_key(config: dict) -> str:
+    """SHA-256 of a case's resolved configuration without its run-control settings."""
+    physics = {k: v for k, v in sorted(config.items()) if k not in RUN_CONTROL}
+    return hashlib.sha256(json.dumps(physics, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def _finished(run_dir: Path, key: str) -> bool:
+    """A case folder holds a finished run of this very configuration."""
+    if not (run_dir / "summary.json").exists():
+        return False
+    marker = run_dir / "case.json"
+    if not marker.exists():  # a folder from before case keys: its summary counts, keyed now
+        marker.write_text(json.dumps({"key": key}) + "\n")
+        return True
+    return json.loads(marker.read_text()).get("key") == key
+
+
+def run_case(scene: str, config: dict, run_dir: str, quiet: bool = True) -> dict:
+    """Run one case into ``run_dir`` (here or in a Dask worker); returns {status, error}.
+
+    On a worker of a GPU cluster the case runs on that worker's GPU (``cuda:<worker name>``)."""
+    from gouge_warp.config import resolve
     from gouge_warp.scenarios import scene_class
     from gouge_warp.scenarios.runner import run_scene
+
+    cls = scene_class(scene)
+    config = dict(config)
+    if str(config.get("device", "")).startswith("cuda") and os.environ.get("GOUGE_WARP_WORKER_GPU") is not None:
+        config["device"] = f"cuda:{os.environ['GOUGE_WARP_WORKER_GPU']}"
+    cfg = resolve(cls.params(), {k: v for k, v in config.items() if k != "preset"}, None, None)
+    cfg["preset"] = config.get("preset")
+    path = Path(run_dir)
+    if path.exists():  # a case that failed or was cut off before, or another configuration: run it whole
+        shutil.rmtree(path)
+    try:
+        run_scene(cls(cfg), path, progress=False if quiet else None)
+    except Exception as exc:  # noqa: BLE001 - one case's failure must not lose the others
+        return {"status": "failed", "error": f"{type(exc).__name__}: {exc}"[:500]}
+    (path / "case.json").write_text(json.dumps({"key": case_key(dict(config))}) + "\n")
+    return {"status": "ok", "error": ""}
+
+
+def _pin_worker_gpu(dask_worker) -> None:  # runs once on each worker of a local GPU cluster
+    os.environ["GOUGE_WARP_WORKER_GPU"] = str(dask_worker.name)
+
+
+def _local_cluster(n_workers: int, gpus: bool):
+    """A LocalCluster of single-threaded worker processes, on loopback only, no dashboard."""
+    from dask.distributed import Client, LocalCluster
+
+    cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                           dashboard_address=None)
+    client = Client(cluster)
+    if gpus:
+        client.register_worker_callbacks(_pin_worker_gpu)
+    return cluster, client
+
+
+def _execute(jobs: list[tuple[str, dict, str]], workers: int | None, scheduler: str | None, device: str,
+             quiet: bool) -> list[dict]:
+    """Run the jobs (scene, resolved config, folder) and return their results in order."""
+    if not jobs:
+        return []
+    if workers == 0 and scheduler is None:
+        return [run_case(*job, quiet=quiet) for job in jobs]
+    cluster = None
+    if scheduler is not None:
+        from dask.distributed import Client
+
+        client = Client(scheduler)
+    else:
+        gpus = device.startswith("cuda")
+        if workers is None:
+            import warp as wp
+
+            workers = max(1, wp.get_cuda_device_count()) if gpus else (os.cpu_count() or 1)
+        cluster, client = _local_cluster(min(workers, len(jobs)), gpus)
+    try:
+        futures = [client.submit(run_case, *job, quiet=True, pure=False) for job in jobs]
+        results = []
+        for job, future in zip(jobs, futures):
+            try:
+                results.append(future.result())
+            except Exception as exc:  # noqa: BLE001 - a worker lost or a case that could not start
+                results.append({"status": "failed", "error": f"{type(exc).__name__}: {exc}"[:500]})
+            print(f"  {Path(job[2]).name}: {results[-1]['status']}", flush=True)
+        return results
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def run_sweep(path: Path, out: Path, device: str | None = None, quiet: bool = False,
+              preset: str | None = None, workers: int | None = None, scheduler: str | None = None) -> Path:
+    """Run every case of the study file ``path`` into ``out``; return the summary table's path.
+
+    workers: local worker processes (None: one per GPU or CPU core; 0: run here, one after the
+    other). scheduler: the address of an existing Dask cluster instead of a local one."""
+    from gouge_warp.device import resolve_device
+    from gouge_warp.scenarios import scene_class
 
     study = load_study(path)
     if preset is not None:
         study["preset"] = preset
+    if workers is not None and not (isinstance(workers, int) and workers >= 0):
+        raise ValueError(f"workers must be an integer >= 0 (0: run the cases here), got {workers!r}")
     cls = scene_class(study["scene"])
     names = list(study["vary"])
     all_cases = cases(study)
@@ -81,30 +194,32 @@ def run_sweep(path: Path, out: Path, device: str | None = None, quiet: bool = Fa
         over = {k: v for k, v in case.items() if k != "preset"} | ({"device": device} if device else {})
         return cls.configure(case.get("preset", study.get("preset")), None, over)
 
-    for case in all_cases:  # validate every case before running any
-        configure(case)
+    configs = [configure(case) for case in all_cases]  # validate every case before running any
     out.mkdir(parents=True, exist_ok=True)
+    folders = [out / f"case_{i:03d}_{case_name(case, names)}" for i, case in enumerate(all_cases)]
+    keys = [case_key(dict(c)) for c in configs]
+    todo = [i for i in range(len(all_cases)) if not _finished(folders[i], keys[i])]
+    for i in todo:
+        if folders[i].exists():
+            print(f"  {folders[i].name}: no finished run of this configuration: running it again from the start",
+                  flush=True)
+    print(f"{len(all_cases) - len(todo)} of {len(all_cases)} cases already finished; running {len(todo)}", flush=True)
+    run_device = resolve_device(configs[0]["device"]) if configs else "cpu"
+    results = dict(zip(todo, _execute([(study["scene"], dict(configs[i]), str(folders[i])) for i in todo],
+                                      workers, scheduler, run_device, quiet)))
     rows = []
     failed = []
     for i, case in enumerate(all_cases):
-        run_dir = out / f"case_{i:03d}_{case_name(case, names)}"
-        summary_file = run_dir / "summary.json"
-        if not summary_file.exists():
-            cfg = configure(case)
-            if run_dir.exists():  # a case that failed or was cut off before: run it again whole
-                print(f"  {run_dir.name} has no summary.json: running it again from the start", flush=True)
-                shutil.rmtree(run_dir)
-            print(f"[{i + 1}/{len(all_cases)}] {run_dir.name}", flush=True)
-            try:
-                run_scene(cls(cfg), run_dir, progress=False if quiet else None)
-            except Exception as exc:  # noqa: BLE001 - one case's failure must not lose the others
-                msg = f"{type(exc).__name__}: {exc}"
-                print(f"  case failed (its folder keeps run.log and the series so far): {msg}", flush=True)
-                failed.append(run_dir.name)
-                rows.append({"case": run_dir.name} | {n: case[n] for n in names} | {"status": "failed",
-                                                                                     "error": msg[:500]})
-                continue
-        summary = json.loads(summary_file.read_text())
+        run_dir = folders[i]
+        result = results.get(i, {"status": "ok"})
+        if result["status"] != "ok":
+            print(f"  {run_dir.name} failed (its folder keeps run.log and the series so far): {result['error']}",
+                  flush=True)
+            failed.append(run_dir.name)
+            rows.append({"case": run_dir.name} | {n: case[n] for n in names} | {"status": "failed",
+                                                                                 "error": result["error"]})
+            continue
+        summary = json.loads((run_dir / "summary.json").read_text())
         rows.append({"case": run_dir.name} | {n: case[n] for n in names} | {"status": "ok"} | {
             k: v for k, v in summary.items() if not isinstance(v, (dict, list))})
     table = out / "summary.csv"
@@ -113,6 +228,7 @@ def run_sweep(path: Path, out: Path, device: str | None = None, quiet: bool = Fa
         w = csv.DictWriter(f, columns)
         w.writeheader()
         w.writerows(rows)
+    write_table_h5(out / "summary.h5", rows, columns)
     done = [r for r in rows if r["status"] == "ok"]
     if done:
         plot_study(study, done, out)
@@ -122,6 +238,23 @@ def run_sweep(path: Path, out: Path, device: str | None = None, quiet: bool = Fa
     if failed:
         print(f"{len(failed)} of {len(rows)} cases failed: {', '.join(failed)} (see their run.log)")
     return table
+
+
+def write_table_h5(path: Path, rows: list[dict], columns: list[str]) -> None:
+    """The summary table as HDF5: one dataset per column (numbers as float64, the rest as text)."""
+    import h5py
+
+    from gouge_warp.io.atomic import atomic_path
+
+    with atomic_path(path) as tmp:
+        with h5py.File(tmp, "w") as f:
+            for c in columns:
+                values = [r.get(c) for r in rows]
+                if all(isinstance(v, (int, float, bool)) and not isinstance(v, bool) or v is None for v in values):
+                    f.create_dataset(c, data=np.array([np.nan if v is None else float(v) for v in values]))
+                else:
+                    f.create_dataset(c, data=np.array(["" if v is None else str(v) for v in values],
+                                                      dtype=h5py.string_dtype()))
 
 
 # what study.png shows when the study file names no plot.y

@@ -184,7 +184,8 @@ def test_a_failed_sweep_case_is_recorded_and_the_others_run(tmp_path, monkeypatc
 
     monkeypatch.setattr(OedometerScene, "measure", failing)
     out = tmp_path / "out"
-    assert main(["sweep", str(study), "--out", str(out), "--device", "cpu", "--quiet"]) == 1
+    # --workers 0: in this process, where the monkeypatch applies
+    assert main(["sweep", str(study), "--out", str(out), "--device", "cpu", "--quiet", "--workers", "0"]) == 1
     import csv
 
     rows = list(csv.DictReader(open(out / "summary.csv")))
@@ -265,3 +266,34 @@ def test_shared_helpers_number_list_and_to_jsonable():
     value = to_jsonable({"a": np.float64("nan"), 2: (np.int32(3), np.arange(2)), "c": {"d": float("inf")}})
     assert value == {"a": None, "2": [3, [0, 1]], "c": {"d": None}}
     assert json.dumps(value, allow_nan=False)  # standard JSON
+
+
+def test_a_sweep_on_a_two_worker_dask_cluster_reports_a_failing_case_and_resumes(tmp_path, capsys):
+    """Two cases on a local 2-worker Dask cluster: one blows up on its own (a contact stiffness far
+    too soft for the loading: the overlap guard), the other finishes; the table (CSV and HDF5) says
+    which; run again, the finished case is skipped by its configuration key and only the failed
+    one runs."""
+    import csv
+
+    import h5py
+
+    from gouge_warp.scenarios.sweep import run_sweep
+
+    study = tmp_path / "study.toml"
+    study.write_text(MICRO_STUDY.replace("[vary]\nc_bond = [100e6, 300e6]", "[vary]\nk_n = [1e11, 2e15]")
+                     .replace('t_bond = "c_bond"', 'k_t = "k_n"\nk_bond = "k_n"').replace('x = "c_bond"', 'x = "k_n"'))
+    out = tmp_path / "out"
+    table = run_sweep(study, out, device="cpu", quiet=True, workers=2)
+    rows = list(csv.DictReader(open(table)))
+    assert [r["status"] for r in rows] == ["failed", "ok"]
+    assert "InstabilityError" in rows[0]["error"] and "overlap" in rows[0]["error"]
+    with h5py.File(out / "summary.h5") as f:
+        assert [s.decode() for s in f["status"][()]] == ["failed", "ok"]
+        assert list(f["k_n"][()]) == [1e11, 2e15]
+    finished = out / rows[1]["case"] / "summary.json"
+    stamp = finished.stat().st_mtime_ns
+    capsys.readouterr()
+    run_sweep(study, out, device="cpu", quiet=True, workers=2)
+    assert "1 of 2 cases already finished; running 1" in capsys.readouterr().out
+    assert finished.stat().st_mtime_ns == stamp  # not run again
+
