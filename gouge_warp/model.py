@@ -18,7 +18,7 @@ from types import SimpleNamespace
 import numpy as np
 import warp as wp
 
-from .declared import Field
+from .declared import Field, warp_dtype
 from .detection import detect_contacts
 from .device import resolve_device
 from .errors import GeometryError
@@ -548,8 +548,7 @@ class Model:
     def _put(self, name: str, values) -> None:
         """Upload host values as the declared device field ``name``."""
         f = next(f for f in FIELDS if f.name == name)
-        dtype = wp.int32 if f.dtype == "int32" else getattr(self.types, f.dtype)
-        setattr(self, name, wp.array(values, dtype=dtype, device=self.device))
+        setattr(self, name, wp.array(values, dtype=warp_dtype(self.types, f.dtype), device=self.device))
 
     def _make_bonds(self) -> None:
         """Size the grid cells and turn declared bond pairs into intact node contacts.

@@ -26,7 +26,7 @@ import numpy as np
 import warp as wp
 
 from .contacts import Contacts
-from .declared import Field, allocate, host_arrays, load_host_arrays
+from .declared import Field, allocate, host_arrays, load_host_arrays, warp_dtype
 from .kernels.data import fill, structs_for
 from .kernels.integrate import control_structs
 from .kernels.types import WallMode
@@ -166,8 +166,8 @@ class Control:
         self.wall_damping_np = np.zeros(n)
         self.wall_follow_time_np = np.zeros(n)
         for f in CONTROL_FIELDS:
-            dtype = wp.int32 if f.dtype == "int32" else getattr(model.types, f.dtype)
-            setattr(self, f.name, wp.array(getattr(self, f.name + "_np"), dtype=dtype, device=model.device))
+            setattr(self, f.name, wp.array(getattr(self, f.name + "_np"), dtype=warp_dtype(model.types, f.dtype),
+                                           device=model.device))
         self._drive = None
 
     def drive_data(self):

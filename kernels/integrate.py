@@ -27,9 +27,6 @@ from .broadphase import grid_struct
 from .data import structs_for
 from .types import Status, StatusEntry, WallMode, types_for
 
-MODE_FORCE_X = int(WallMode.FORCE_X)
-MODE_FORCE_Y = int(WallMode.FORCE_Y)
-
 
 @functools.cache
 def control_structs(precision: str):
@@ -81,9 +78,9 @@ def build(precision: str, periodic: bool):
         # moving (riding a dilating gouge) is not resisted, so it does not bias the force by
         # c v. follow_time = 0 keeps the reference at rest (plain damper).
         ref = body.wall_v_ref[b]
-        if (mode & MODE_FORCE_X) != 0:
+        if (mode & int(WallMode.FORCE_X)) != 0:
             vx = v[0] + (f[0] + target[0] - drive.damping[b] * (v[0] - ref[0])) / drive.mass[b] * dt
-        if (mode & MODE_FORCE_Y) != 0:
+        if (mode & int(WallMode.FORCE_Y)) != 0:
             vy = v[1] + (f[1] + target[1] - drive.damping[b] * (v[1] - ref[1])) / drive.mass[b] * dt
         v = vec3(vx, vy, imposed[2])
         tf = drive.follow_time[b]

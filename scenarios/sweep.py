@@ -250,7 +250,8 @@ def write_table_h5(path: Path, rows: list[dict], columns: list[str]) -> None:
         with h5py.File(tmp, "w") as f:
             for c in columns:
                 values = [r.get(c) for r in rows]
-                if all(isinstance(v, (int, float, bool)) and not isinstance(v, bool) or v is None for v in values):
+                numeric = all(v is None or (isinstance(v, (int, float)) and not isinstance(v, bool)) for v in values)
+                if numeric:
                     f.create_dataset(c, data=np.array([np.nan if v is None else float(v) for v in values]))
                 else:
                     f.create_dataset(c, data=np.array(["" if v is None else str(v) for v in values],
