@@ -33,6 +33,8 @@ FIELDS = (
     Field("slot_ft", "scalar", "n_slots", "N/m", "last tangential force"),
     Field("slot_lc", "scalar", "n_slots", "m", "last contact length (0: the slot carried no force)"),
     Field("slot_gap", "scalar", "n_slots", "m", "last gap (a deep jump from it is a far side, not a contact)"),
+    Field("slot_wedge", "int32", "n_slots", "1", "the half of P's segments a free contact's length leaves out, "
+          "whose penetrating part is a wedge penalty: 1 previous, 2 next, 0 none", missing_ok=True),
     # this step's candidates (scratch)
     Field("candidate_partner", "int32", "n_slots", "1", "partner body found this step, -1 none", init=-1,
           checkpoint=False),
@@ -48,6 +50,7 @@ FIELDS = (
           checkpoint=False),
     Field("candidate_bond", "int32", "n_slots", "1", "intact bond carried from the slot, -1 none", init=-1,
           checkpoint=False),
+    Field("candidate_wedge", "int32", "n_slots", "1", "wedge half carried with the contact length", checkpoint=False),
     Field("candidate_score", "scalar", "n_slots", "m", "|gap| plus the facing tie-break", checkpoint=False),
 )
 
@@ -78,7 +81,8 @@ class Contacts:
         if "slots" not in self._data:
             self._data["slots"] = fill(
                 structs_for(self.model.precision).Slots(), partner=self.slot_partner, tangential=self.slot_tangential,
-                bond=self.slot_bond, fn=self.slot_fn, ft=self.slot_ft, lc=self.slot_lc, gap=self.slot_gap)
+                bond=self.slot_bond, fn=self.slot_fn, ft=self.slot_ft, lc=self.slot_lc, gap=self.slot_gap,
+                wedge=self.slot_wedge)
         return self._data["slots"]
 
     def candidates_data(self):
@@ -87,7 +91,8 @@ class Contacts:
                 candidates_struct(self.model.precision)(), partner=self.candidate_partner,
                 segment=self.candidate_segment, gap=self.candidate_gap, normal=self.candidate_normal,
                 arm_b=self.candidate_arm_b, xi=self.candidate_xi, tangential=self.candidate_tangential,
-                lc=self.candidate_lc, bond=self.candidate_bond, score=self.candidate_score)
+                lc=self.candidate_lc, bond=self.candidate_bond, wedge=self.candidate_wedge,
+                score=self.candidate_score)
         return self._data["candidates"]
 
     # -- checkpoints --------------------------------------------------------------------------

@@ -30,6 +30,8 @@ class Field:
     init: how a fresh object fills it: a number (every element), or "model:<name>" (a clone of
         the Model's device array of that name, e.g. the initial poses).
     checkpoint: a checkpoint stores it (everything a step reads and does not rewrite first).
+    missing_ok: a checkpoint written before the field existed may lack it; it then loads as
+        ``init`` (a constant), and the docstring of the field says what that means.
     """
 
     name: str
@@ -39,6 +41,7 @@ class Field:
     doc: str
     init: float | str = 0
     checkpoint: bool = True
+    missing_ok: bool = False
 
     def __post_init__(self):
         if self.dtype not in DTYPES:
@@ -75,9 +78,12 @@ def load_host_arrays(obj, fields: tuple[Field, ...], arrays, what: str = "checkp
     for f in fields:
         if not f.checkpoint:
             continue
-        if f.name not in arrays:
-            raise ValueError(f"{what} is missing state field {f.name!r}")
         dst = getattr(obj, f.name)
+        if f.name not in arrays:
+            if f.missing_ok and not isinstance(f.init, str):
+                dst.fill_(f.init)
+                continue
+            raise ValueError(f"{what} is missing state field {f.name!r}")
         src = np.asarray(arrays[f.name])
         if tuple(src.shape) != tuple(dst.numpy().shape):
             raise ValueError(f"{what} field {f.name!r} has shape {src.shape}, the model needs {dst.shape}")

@@ -308,6 +308,8 @@ TABLES = (
     Table("bond_lc", "m", "contact length of each bond, fixed when it was made", "bond_lc", fingerprint="bonds"),
     Table("bond_xi0", "m", "initial position of each bond's projection along its segment", "bond_xi0",
           fingerprint="bonds"),
+    Table("bond_wedge", "1", "the half of the node's segments the bond's length leaves out (1 previous, 2 next, "
+          "0 none): a wedge penalty once the bond is broken", "bond_wedge"),
     Table("bond_body_a", "1", "body of the bond's node", "bond_body_a"),
     Table("bond_body_b", "1", "partner body of the bond", "bond_body_b"),
 )
@@ -332,6 +334,7 @@ FIELDS = tuple(replace(f, checkpoint=False) for f in (
     Field("bond_gap0", "scalar", "n_bond_rows", "m", "reference gap of each bond"),
     Field("bond_lc", "scalar", "n_bond_rows", "m", "contact length of each bond, fixed when it was made"),
     Field("bond_xi0", "scalar", "n_bond_rows", "m", "initial projection along the bond's segment"),
+    Field("bond_wedge", "int32", "n_bond_rows", "1", "the half the bond's length leaves out (1 prev, 2 next, 0 none)"),
     Field("body_q0", "vec3", "n_bodies", "m, m, rad", "initial poses"),
     Field("body_qd0", "vec3", "n_bodies", "m/s, m/s, rad/s", "initial velocities"),
     Field("node_offset0", "vec2", "n_nodes", "m", "initial node offsets (world axes)"),
@@ -571,9 +574,9 @@ class Model:
             pair_key = self.bond_pairs_np[:, 0] * self.n_bodies + self.bond_pairs_np[:, 1]
             sel = np.flatnonzero((partner >= 0) & np.isin(key, pair_key) & (np.abs(gap) <= self.law.gap_ini))
             bond_node, bond_partner = node[sel].astype(np.int32), partner[sel].astype(np.int32)
-            lc = self._bond_contact_lengths(bond_node, bond_partner, node, partner, gap)
+            lc, wedge = self._bond_contact_lengths(bond_node, bond_partner, node, partner, gap)
             self._set_bonds(bond_node, bond_partner, gap[sel].astype(np.float64),
-                            cand["segment"][sel].astype(np.int32), lc, cand["xi"][sel].astype(np.float64))
+                            cand["segment"][sel].astype(np.int32), lc, cand["xi"][sel].astype(np.float64), wedge)
             self.bonds_missing = self.bond_pairs_np[~np.isin(pair_key, np.unique(key[sel]))]
         self._initial_slots()
 
@@ -595,8 +598,10 @@ class Model:
         self._put("slot_bond0", bond)
         self._put("bond_intact0", np.ones(self.count("n_bond_rows"), dtype=np.int32) * (self.n_bonds > 0))
 
-    def _bond_contact_lengths(self, bond_node, bond_partner, cand_node, cand_partner, cand_gap) -> np.ndarray:
-        """Contact length L_c (m) of each bond, fixed when the bond is made.
+    def _bond_contact_lengths(self, bond_node, bond_partner, cand_node, cand_partner, cand_gap):
+        """Contact length L_c (m) of each bond, fixed when the bond is made, and the half it
+        leaves out (1 previous, 2 next, 0 none; kernels/contact_law.py: the wedge of a broken
+        bond).
 
         The halves of the node's two segments that face the partner at t = 0: a neighbour node
         bonded to, or overlapping, the same partner marks its segment as facing. With one facing
@@ -614,11 +619,13 @@ class Model:
         f_next = np.array([(int(n), int(b)) in touching for n, b in zip(nxt, bond_partner)], dtype=np.float64)
         len_prev, len_next = self.seg_length_np[prev], self.seg_length_np[bond_node]
         one_side = (f_prev + f_next) == 1
-        return np.where(one_side, 0.5 * (f_prev * len_prev + f_next * len_next), 0.5 * (len_prev + len_next))
+        lc = np.where(one_side, 0.5 * (f_prev * len_prev + f_next * len_next), 0.5 * (len_prev + len_next))
+        return lc, np.where(one_side, 1 + f_prev, 0).astype(np.int32)
 
-    def _set_bonds(self, bond_node, bond_partner, gap0, segment, lc, xi0) -> None:
+    def _set_bonds(self, bond_node, bond_partner, gap0, segment, lc, xi0, wedge=None) -> None:
         self.bond_node_np, self.bond_partner_np, self.bond_gap0_np = bond_node, bond_partner, gap0
         self.bond_segment_np, self.bond_lc_np, self.bond_xi0_np = segment, lc, xi0
+        self.bond_wedge_np = np.zeros(len(bond_node), np.int32) if wedge is None else wedge
         self.n_bonds = len(bond_node)
         self.bond_body_a_np = self.node_body_np[bond_node]
         self.bond_body_b_np = bond_partner
@@ -627,6 +634,7 @@ class Model:
         self._put("bond_segment", np.zeros(1, np.int32) if one else segment)
         self._put("bond_lc", np.zeros(1) if one else lc)
         self._put("bond_xi0", np.zeros(1) if one else xi0)
+        self._put("bond_wedge", np.zeros(1, np.int32) if one else self.bond_wedge_np)
         self.body_initial_bonds_np = np.bincount(self.bond_body_a_np, minlength=self.n_bodies) + np.bincount(
             self.bond_body_b_np, minlength=self.n_bodies)
 

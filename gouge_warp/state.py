@@ -54,9 +54,11 @@ FIELDS = (
     Field("min_gap", "scalar", "one", "m", "smallest gap of an active contact so far", init=float("inf")),
 )
 
-# the checkpoint datasets of a State: its own fields and its Contacts' (one flat namespace)
+# the checkpoint datasets of a State: its own fields and its Contacts' (one flat namespace);
+# the required ones leave out those an older checkpoint may lack (Field.missing_ok)
 HISTORY_FIELDS = tuple(f.name for f in FIELDS if f.checkpoint) + tuple(
     f.name for f in Contacts.FIELDS if f.checkpoint)
+REQUIRED_HISTORY_FIELDS = tuple(f.name for f in FIELDS + Contacts.FIELDS if f.checkpoint and not f.missing_ok)
 
 
 class State:
@@ -89,7 +91,7 @@ class State:
     def bonds_data(self):
         m = self.model
         return self._struct("bonds", lambda S: fill(S.Bonds(), segment=m.bond_segment, gap0=m.bond_gap0, lc=m.bond_lc,
-                                                   xi0=m.bond_xi0, intact=self.bond_intact))
+                                                   wedge=m.bond_wedge, xi0=m.bond_xi0, intact=self.bond_intact))
 
     def log_data(self):
         return self._struct("log", lambda S: fill(S.EventLog(), count=self.event_count, bond=self.event_bond,

@@ -6,6 +6,14 @@ One thread per node walks its contact slots (one per partner body) and:
   contact the halves that face the partner, decided only while the contact carries no force
   and kept while it is loaded. Neither switches under load, so the elastic forces derive from a
   potential;
+- for a free contact whose length leaves one half of P's segments out (a face's end node), adds
+  the penalty of that half's penetrating part, a wedge: the half P-M (M the segment's
+  midpoint) is taken as straight and its penetration integrated, W = l int_0^1/2 max(0, d(s))^2
+  ds with d linear from P's overlap to the neighbour Q's (the neighbour's gap against P's
+  partner line, never deeper than P's), energy k_n W / 2; its gradient is a force at P and one
+  at Q. It is O(d^3 / l) for a steep side (nothing) and grows to the half's full length when
+  the side lies on the partner: a blunt corner whose short edge is the "face" is resisted by its
+  long sides too (see docs/model.md);
 - takes the tangential gap: for a free contact incremental (the relative velocity at the
   contact times dt, summed), for an intact bond total (the projection's travel along its own
   segment since the bond was made);
@@ -73,22 +81,80 @@ def build(precision: str, bonded: bool):
         return found
 
     @wp.func
-    def free_contact_length(carried_lc: scalar, cand_partner: wp.array(dtype=wp.int32), node_prev: int,
-                            node_next: int, len_prev: scalar, len_next: scalar, slots: int, b: int):
-        """Contact length of a free contact, m: the halves of P's segments that face the partner
-        (a neighbour node that sees the same partner marks its segment as facing; none or both:
-        both halves, a corner poking into a face). That rule depends on other nodes, so it is
-        applied only while the contact carries no force: a loaded contact keeps the length it
-        had (carried_lc), and its elastic force stays the gradient of k lc g^2 / 2 for its
-        whole life."""
+    def free_contact_length(carried_lc: scalar, carried_wedge: int, cand_partner: wp.array(dtype=wp.int32),
+                            node_prev: int, node_next: int, len_prev: scalar, len_next: scalar, slots: int,
+                            b: int):
+        """Contact length of a free contact, m, and the half it leaves out (1 previous, 2 next,
+        0 none): the halves of P's segments that face the partner (a neighbour node that sees
+        the same partner marks its segment as facing; none or both: both halves, a corner
+        poking into a face). That rule depends on other nodes, so it is applied only while the
+        contact carries no force: a loaded contact keeps the length and the wedge half it had,
+        and its elastic force stays the gradient of one potential for its whole life."""
         lc_free = carried_lc
+        wedge = carried_wedge
         if lc_free <= scalar(0.0):
             f_prev = sees(cand_partner, node_prev, slots, b)
             f_next = sees(cand_partner, node_next, slots, b)
             lc_free = scalar(0.5) * (len_prev + len_next)
+            wedge = 0
             if f_prev + f_next == 1:
                 lc_free = scalar(0.5) * (scalar(f_prev) * len_prev + scalar(f_next) * len_next)
-        return lc_free
+                wedge = 1 + f_prev  # the half towards the neighbour that does not see the partner
+        return lc_free, wedge
+
+    @wp.func
+    def wedge_forces(d0: scalar, rise: scalar, run: scalar, xi_p: scalar, len_b: scalar, len_q: scalar,
+                     half_k: scalar):
+        """The wedge penalty of the half P-M of the segment P-Q that a free contact's length
+        leaves out, and its exact gradient. In the partner segment's frame (tangent t along it
+        from its first node, normal n out of B) P is at (xi_p, -d0) and Q - P = (run, rise), m;
+        the half's overlap is d(s) = d0 - s max(0, rise) (never deeper than at P) for s in
+        [0, 1/2], counted where it is positive and where the half is still over the segment
+        (0 <= xi_p + s run <= len_b). U = half_k len_q int d(s)^2 ds, half_k = k_n / 2 (Pa/m).
+        Returns the normal and tangential forces on A at P and at Q (N/m, along +n and +t);
+        B takes the opposite ones at the same points, so U is the potential of the pair. Zero
+        while P does not overlap."""
+        zero = scalar(0.0)
+        one = scalar(1.0)
+        fp_n = zero
+        fp_t = zero
+        fq_n = zero
+        fq_t = zero
+        if d0 > zero and len_q > zero:
+            drop = wp.max(rise, zero)
+            s = scalar(0.5)
+            if drop > zero:
+                s = wp.min(s, d0 / drop)  # where the side leaves B's surface
+            spans = int(0)
+            s_span = s
+            if run > zero:
+                s_span = (len_b - xi_p) / run
+            elif run < zero:
+                s_span = -xi_p / run
+            if s_span < s:  # the half passes B's end first (P at or beyond it: nothing is over B)
+                s = zero
+                if s_span > zero:
+                    s = s_span
+                    spans = 1
+            s2 = s * s
+            dw_d0 = len_q * (d0 * (scalar(2.0) * s - s2) - drop * (s2 - scalar(2.0) / scalar(3.0) * s2 * s))
+            dw_dq = zero
+            if rise > zero:
+                dw_dq = len_q * (d0 * s2 - scalar(2.0) / scalar(3.0) * drop * s2 * s)
+            else:  # the half at P's depth: U does not depend on Q's depth
+                dw_d0 = len_q * d0 * scalar(2.0) * s
+            dw_xp = zero
+            dw_xq = zero
+            if spans != 0:
+                d_end = d0 - s * drop
+                edge = len_q * d_end * d_end / run
+                dw_xp = edge * (s - one)
+                dw_xq = -edge * s
+            fp_n = half_k * dw_d0
+            fq_n = half_k * dw_dq
+            fp_t = -half_k * dw_xp
+            fq_t = -half_k * dw_xq
+        return fp_n, fp_t, fq_n, fq_t
 
     @wp.func
     def point_velocity(qd: vec3, arm: vec2):
@@ -96,8 +162,9 @@ def build(precision: str, bonded: bool):
         return vec2(qd[0] - qd[2] * arm[1], qd[1] + qd[2] * arm[0])
 
     @wp.func
-    def free_stress(gap: scalar, delta_t: scalar, law: LawConstants):
-        """Coulomb contact: (sigma_n, sigma_t, elastic tangential gap, active, sliding), Pa and m."""
+    def free_stress(gap: scalar, delta_t: scalar, sigma_wedge: scalar, law: LawConstants):
+        """Coulomb contact: (sigma_n, sigma_t, elastic tangential gap, active, sliding), Pa and m.
+        sigma_wedge (Pa) is the wedge's normal force over L_c: the Coulomb cap counts it."""
         zero = scalar(0.0)
         sigma_n = zero
         sigma_t = zero
@@ -107,7 +174,7 @@ def build(precision: str, bonded: bool):
             active = 1
             sigma_n = -law.k_n * gap
             sigma_t = law.k_t * delta_t
-            cap = law.mu * sigma_n
+            cap = law.mu * (sigma_n + sigma_wedge)
             if wp.abs(sigma_t) > cap:
                 sigma_t = wp.sign(sigma_t) * cap
                 delta_t = sigma_t / law.k_t
@@ -118,11 +185,11 @@ def build(precision: str, bonded: bool):
 
     @wp.func
     def damped_forces(sigma_n: scalar, sigma_t: scalar, lc: scalar, vn: scalar, vt: scalar, m_eff: scalar,
-                      k_norm: scalar, sliding: int, free: int, law: LawConstants):
+                      k_norm: scalar, sliding: int, free: int, f_wedge: scalar, law: LawConstants):
         """Normal and tangential force (N/m) of an active contact: the springs times L_c plus
         the viscous dampers. A free contact neither glues (its damper must not pull a separating
-        pair together) nor exceeds Coulomb with its damper; the elastic history is kept as the
-        spring-only rule left it."""
+        pair together) nor exceeds Coulomb with its damper (f_wedge, the wedge's normal force,
+        N/m, counts in the cap); the elastic history is kept as the spring-only rule left it."""
         fn = lc * sigma_n
         ft = lc * sigma_t
         cn = scalar(2.0) * law.gamma * wp.sqrt(m_eff * k_norm * lc)
@@ -132,7 +199,7 @@ def build(precision: str, bonded: bool):
             ft = ft + ct * vt
         if free != 0:
             fn = wp.max(fn, scalar(0.0))
-            ft = wp.clamp(ft, -law.mu * fn, law.mu * fn)
+            ft = wp.clamp(ft, -law.mu * (fn + f_wedge), law.mu * (fn + f_wedge))
         return fn, ft
 
     @wp.func
@@ -174,20 +241,26 @@ def build(precision: str, bonded: bool):
         history_ft = history.ft
         history_lc = history.lc
         history_gap = history.gap
+        history_wedge = history.wedge
+        cand_wedge = cand.wedge
+        cand_segment = cand.segment
+        seg_length = contour.seg_length
+        frames_offset = frames.offset
         body_qd = body.qd
         body_f = body.f
         bonds_lc = bonds.lc
         bonds_gap0 = bonds.gap0
         bonds_xi0 = bonds.xi0
+        bonds_wedge = bonds.wedge
         bonds_intact = bonds.intact
         bodies_inv_mass = bodies.inv_mass
         slots = law.slots
         a = contour.node_body[i]
         ip = contour.node_prev[i]
         inx = contour.node_next[i]
-        len_prev = contour.seg_length[ip]
-        len_next = contour.seg_length[i]
-        arm_a = frames.offset[i]
+        len_prev = seg_length[ip]
+        len_next = seg_length[i]
+        arm_a = frames_offset[i]
         qda = body_qd[a]
         zero = scalar(0.0)
         for k in range(slots):
@@ -201,8 +274,10 @@ def build(precision: str, bonded: bool):
                 history_ft[slot] = zero
                 history_lc[slot] = zero
                 history_gap[slot] = zero
+                history_wedge[slot] = 0
                 continue
-            lc_free = free_contact_length(cand_lc[slot], cand_partner, ip, inx, len_prev, len_next, slots, b)
+            lc_free, wedge = free_contact_length(cand_lc[slot], cand_wedge[slot], cand_partner, ip, inx, len_prev,
+                                                 len_next, slots, b)
             lc = lc_free
             gap = cand_gap[slot]
             n = cand_normal[slot]
@@ -250,17 +325,39 @@ def build(precision: str, bonded: bool):
                         log_break(log, bond, int(BreakMode.SHEAR), info.step_index[0], info.status)
                     if intact == 0:
                         bonds_intact[bond] = 0
+                        # the free contact it leaves keeps the bond's length while loaded, and
+                        # the half that length leaves out becomes its wedge
+                        if cand_lc[slot] > zero:
+                            wedge = bonds_wedge[bond]
                         bond = -1
                     else:
                         active = 1
+            fw_pn = zero  # the wedge's forces at P and at Q (normal, tangential), N/m
+            fw_pt = zero
+            fw_qn = zero
+            fw_qt = zero
+            node_q = int(-1)
             if intact == 0:
                 k_norm = law.k_n
                 lc = lc_free
-                sigma_n, sigma_t, delta_t, active, sliding = free_stress(gap, delta_t, law)
+                if wedge != 0 and gap < zero:
+                    node_q = ip
+                    len_q = len_prev
+                    if wedge == 2:
+                        node_q = inx
+                        len_q = len_next
+                    pq = frames_offset[node_q] - arm_a  # P and Q are on the same rigid body
+                    fw_pn, fw_pt, fw_qn, fw_qt = wedge_forces(-gap, wp.dot(pq, n), wp.dot(pq, tang), cand_xi[slot],
+                                                              seg_length[cand_segment[slot]], len_q,
+                                                              scalar(0.5) * law.k_n)
+                sigma_n, sigma_t, delta_t, active, sliding = free_stress(gap, delta_t, (fw_pn + fw_qn) / lc, law)
+            else:
+                wedge = 0
             fn = lc * sigma_n
             ft = lc * sigma_t
             if active != 0:
-                fn, ft = damped_forces(sigma_n, sigma_t, lc, vn, vt, m_eff, k_norm, sliding, 1 - intact, law)
+                fn, ft = damped_forces(sigma_n, sigma_t, lc, vn, vt, m_eff, k_norm, sliding, 1 - intact,
+                                       fw_pn + fw_qn, law)
                 wp.atomic_min(info.min_gap, 0, gap)
                 if gap < -law.overlap_limit:
                     # far beyond what the law allows: the next steps may tunnel through
@@ -270,12 +367,18 @@ def build(precision: str, bonded: bool):
                         info.status[StatusEntry.BAD_STEP] = info.step_index[0]
             history_tangential[slot] = delta_t
             history_bond[slot] = bond
-            history_fn[slot] = fn
+            history_fn[slot] = fn + fw_pn + fw_qn  # the contact's whole normal force
             history_ft[slot] = ft
             history_lc[slot] = lc
             history_gap[slot] = gap
+            history_wedge[slot] = wedge
             if active != 0:
-                scatter_pair_force(body_f, a, b, fn * n - ft * tang, arm_ca, arm_b)
+                scatter_pair_force(body_f, a, b, (fn + fw_pn) * n - (ft - fw_pt) * tang, arm_ca, arm_b)
+                if node_q >= 0:
+                    # at Q itself on A, and at the same point on B (its arm from P's projection)
+                    arm_q = frames_offset[node_q]
+                    scatter_pair_force(body_f, a, b, fw_qn * n + fw_qt * tang, arm_q,
+                                       cand_arm_b[slot] + gap * n + arm_q - arm_a)
 
     return contact_law
 

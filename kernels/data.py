@@ -79,12 +79,14 @@ def structs_for(precision: str) -> SimpleNamespace:
         ft: wp.array(dtype=scalar)  # last tangential force, N/m
         lc: wp.array(dtype=scalar)  # last contact length, m (0: no force)
         gap: wp.array(dtype=scalar)  # last gap, m (a deep jump is a far side, not a contact)
+        wedge: wp.array(dtype=wp.int32)  # the half a free contact's length leaves out: 1 prev, 2 next, 0 none
 
     @wp.struct
     class Bonds:
         segment: wp.array(dtype=wp.int32)  # the partner segment each bond was made on
         gap0: wp.array(dtype=scalar)  # reference gap, m
         lc: wp.array(dtype=scalar)  # contact length fixed when the bond was made, m
+        wedge: wp.array(dtype=wp.int32)  # the half that length leaves out (1 prev, 2 next, 0 none)
         xi0: wp.array(dtype=scalar)  # initial projection along the bond's segment, m
         intact: wp.array(dtype=wp.int32)  # 1 intact, 0 broken (state)
 

@@ -46,6 +46,7 @@ def candidates_struct(precision: str):
         tangential: wp.array(dtype=scalar)  # carried elastic tangential gap of a free contact, m
         lc: wp.array(dtype=scalar)  # carried contact length of a loaded contact, m (else 0)
         bond: wp.array(dtype=wp.int32)  # the intact bond this contact continues, -1 for none
+        wedge: wp.array(dtype=wp.int32)  # the carried wedge half of a loaded free contact (see contact_law)
         score: wp.array(dtype=scalar)  # |gap| plus the facing tie-break: the best segment wins
 
     return Candidates
@@ -148,16 +149,18 @@ def build(precision: str, periodic: bool):
 
     @wp.func
     def carry_history(cand_partner: wp.array(dtype=wp.int32), cand_tangential: wp.array(dtype=scalar),
-                      cand_lc: wp.array(dtype=scalar), cand_bond: wp.array(dtype=wp.int32),
-                      slot_partner: wp.array(dtype=wp.int32), slot_tangential: wp.array(dtype=scalar),
-                      slot_lc: wp.array(dtype=scalar), slot_gap: wp.array(dtype=scalar),
+                      cand_lc: wp.array(dtype=scalar), cand_wedge: wp.array(dtype=wp.int32),
+                      cand_bond: wp.array(dtype=wp.int32), slot_partner: wp.array(dtype=wp.int32),
+                      slot_tangential: wp.array(dtype=scalar), slot_lc: wp.array(dtype=scalar),
+                      slot_wedge: wp.array(dtype=wp.int32), slot_gap: wp.array(dtype=scalar),
                       slot_bond: wp.array(dtype=wp.int32), bond_intact: wp.array(dtype=wp.int32), base: int,
                       n_found: int, slots: int):
-        """Copy last step's tangential gap, contact length (loaded contacts only) and intact
-        bond of the same partner into this step's candidates."""
+        """Copy last step's tangential gap, contact length and wedge half (loaded contacts
+        only) and intact bond of the same partner into this step's candidates."""
         for k in range(n_found):
             cand_tangential[base + k] = scalar(0.0)
             cand_lc[base + k] = scalar(0.0)
+            cand_wedge[base + k] = 0
             cand_bond[base + k] = -1
             b = cand_partner[base + k]
             for m in range(slots):
@@ -166,6 +169,7 @@ def build(precision: str, periodic: bool):
                     if slot_gap[base + m] < scalar(0.0):
                         # a loaded contact keeps its contact length (see contact_law.py)
                         cand_lc[base + k] = slot_lc[base + m]
+                        cand_wedge[base + k] = slot_wedge[base + m]
                     bond = slot_bond[base + m]
                     if bond >= 0:
                         if bond_intact[bond] != 0:
@@ -297,8 +301,9 @@ def build(precision: str, periodic: bool):
         if overflow > 0:
             wp.atomic_or(info.status, 0, int(Status.SLOT_OVERFLOW))
             wp.atomic_max(info.status, StatusEntry.NEEDED_SLOTS, n_found + overflow)
-        carry_history(cand.partner, cand.tangential, cand.lc, cand.bond, history.partner, history.tangential,
-                      history.lc, history.gap, history.bond, bonds.intact, base, n_found, slots)
+        carry_history(cand.partner, cand.tangential, cand.lc, cand.wedge, cand.bond, history.partner,
+                      history.tangential, history.lc, history.wedge, history.gap, history.bond, bonds.intact, base,
+                      n_found, slots)
         break_lost_bonds(cand.bond, history.partner, history.bond, bonds.intact, log, base, n_found, slots,
                          info.step_index[0], info.status)
 

@@ -14,7 +14,7 @@ from scenes import rect
 
 from gouge_warp.kernels.types import BreakMode
 from gouge_warp.laws import ContactLaw
-from gouge_warp.model import ModelBuilder
+from gouge_warp.model import ContactOptions, ModelBuilder
 from gouge_warp.simulator import Simulator
 
 A = 20e-6  # m, side of the junction's blocks
@@ -160,3 +160,94 @@ def test_sticking_contact_with_its_damper_stays_within_coulomb(device):
         on = fn > 0
         worst = max(worst, float((np.abs(ft[on]) / (MU * fn[on])).max()))
     assert worst <= 1.0 + 1e-12
+
+
+# -- a blunt corner on a wall: the wedge of the sides the contact length leaves out -------------
+
+LS, LSIDE, ALPHA = 20e-6, 500e-6, math.radians(30.0)  # short edge, long sides and their slope, m, rad
+
+
+def corner_polygon(y0=0.0):
+    """A polygon whose lowest part is a short horizontal edge (LS, at height y0) between two long
+    sides rising at ALPHA (CCW, m)."""
+    run, rise = LSIDE * math.cos(ALPHA), LSIDE * math.sin(ALPHA)
+    x1 = LS / 2 + run
+    return np.array([[-LS / 2, 0.0], [LS / 2, 0.0], [x1, rise], [x1, rise + LS], [-x1, rise + LS], [-x1, rise]]) + [0, y0]
+
+
+def corner_force(k, d):
+    """Normal force (N/m) of the corner at overlap d (m), one pass: the two nodes' springs,
+    k (LS / 2) d each, and the two sides' wedges, k int_0^{d / sin ALPHA} (d - u sin ALPHA) du
+    = k d^2 / (2 sin ALPHA) each, while the wedge is shorter than half a side."""
+    return k * LS * d + k * d**2 / math.sin(ALPHA)
+
+
+def corner_energy(k, d):
+    """The elastic energy (J/m) whose derivative is corner_force."""
+    return 0.5 * k * LS * d**2 + k * d**3 / (3.0 * math.sin(ALPHA))
+
+
+def test_blunt_corner_is_resisted_by_the_penetrating_parts_of_its_sides(device):
+    """A corner-shaped wall driven into a block (undamped, frictionless): the force at overlap d
+    is k LS d + k d^2 / sin ALPHA, the short edge plus the penetrating parts of the two long
+    sides, whose length the facing rule leaves out (their far nodes do not see the block). Before
+    the wedge only k LS d resisted: 5 x less at d = 2 LS here. This is how the stiff oedometer of
+    the conservative-law issue stopped: a corner with a 0.28 um edge pushed ~14 x deeper than
+    its sides justified."""
+    k, v = 1e12, 5.0
+    b = ModelBuilder()
+    b.add_body(rect(0.0, -200e-6, 4 * LSIDE, 400e-6), density=HEAVY, name="block")
+    b.add_wall(corner_polygon(1e-12), motion="velocity", velocity=(0.0, -v), name="corner")
+    model = b.finalize(ContactLaw(k_n=k, k_t=k, mu_p=0.0, gamma=0.0), device=device,
+                       options=ContactOptions(wall_node_spacing=1.0))
+    sim = Simulator(model, dt=1e-9, check_interval=1000)  # 5 nm a step (the heavy block allows any)
+    state, control = model.state(), model.control()
+    nb = np.repeat(model.node_body_np, model.slots)
+    mine = (nb == 1) & (state.contacts.slot_partner.numpy() >= -1)
+    checked = []
+    while len(checked) < 20:
+        sim.run(state, control, 500)
+        c = state.contacts
+        on = mine & (c.slot_partner.numpy() == 0)
+        if not on.any():
+            continue
+        d = -c.slot_gap.numpy()[on]
+        assert on.sum() == 2 and d[0] == pytest.approx(d[1], rel=1e-9)
+        checked.append(d[0])
+        assert c.slot_fn.numpy()[on].sum() == pytest.approx(corner_force(k, d[0]), rel=1e-9)
+    assert max(checked) > 2 * LS and max(checked) < 0.25 * LSIDE * math.sin(ALPHA)
+
+
+@pytest.mark.parametrize("dt_safety, tolerance", [(0.7, 1e-3), (0.1, 5e-6)])
+def test_blunt_corner_bouncing_deep_keeps_its_energy(device, dt_safety, tolerance):
+    """Undamped and frictionless, the corner dropped on a wall at a speed that takes it ~2.5 x
+    the short edge deep: kinetic plus elastic energy (springs and wedges, from the overlap) is
+    the same after the impact as before it, to the integrator's error, which shrinks with the
+    step (measured: 2.2e-4 at the default dt_safety 0.7, 6.5e-7 at 0.1): the wedge forces are
+    the gradient of their energy (a force with a curl would leave an error that does not
+    shrink). During the impact the staggered velocity of the integrator makes the sampled sum
+    swing by O(dt) (7e-3 at dt_safety 0.1), not a gain."""
+    k, v = 1e12, 25.0
+    b = ModelBuilder()
+    b.add_body(corner_polygon(1e-12), velocity=(0.0, -v), name="corner")
+    b.add_wall(rect(0.0, -50e-6, 40 * LSIDE, 100e-6), name="wall")
+    model = b.finalize(ContactLaw(k_n=k, k_t=k, mu_p=0.0, gamma=0.0), device=device,
+                       options=ContactOptions(wall_node_spacing=1.0))
+    sim = Simulator(model, dt_safety=dt_safety, check_interval=1000)
+    state, control = model.state(), model.control()
+    m = model.body_mass_np[0]
+    e0 = 0.5 * m * v**2
+    y_low = model.node_local_np[:2, 1].min()
+    deepest, energies = 0.0, []
+    for _ in range(100):
+        sim.run(state, control, max(1, round(0.42 / dt_safety)))  # 100 samples over ~60 critical steps
+        q, qd = state.body_q.numpy()[0], state.body_qd.numpy()[0]
+        d = max(0.0, -(y_low + q[1]))
+        deepest = max(deepest, d)
+        kin = 0.5 * m * (qd[0] ** 2 + qd[1] ** 2) + 0.5 * model.body_inertia_np[0] * qd[2] ** 2
+        energies.append(kin + corner_energy(k, d))
+    assert abs(state.body_q.numpy()[0, 2]) < 1e-9  # it did not tip over its short edge
+    assert deepest > 1.5 * LS and deepest < 0.25 * LSIDE * math.sin(ALPHA)
+    assert state.body_qd.numpy()[0, 1] > 0  # it bounced off
+    assert energies[-1] / e0 - 1.0 == pytest.approx(0.0, abs=tolerance)
+    assert max(abs(e / e0 - 1.0) for e in energies) < 0.1

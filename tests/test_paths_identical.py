@@ -3,9 +3,9 @@ bit-identical checkpoints, run.h5 files and series on the CPU, for a bonded Braz
 periodic shear with its stress servo through every phase and the oedometer to its final strain
 (benchmarks/compare_paths.py does the runs and the comparison).
 
-Pinned to OLD_PATH, the last commit of the old architecture. A later change that moves results
-on purpose (new physics) fails this test by design: then move the pin to the commit before that
-change, or retire the test, and say so in the commit.
+Pinned to OLD_PATH, a commit with the physics of this code. A later change that moves results on
+purpose (new physics) fails this test by design: then move the pin to the commit of that change
+(the commit after it can name it), or retire the test, and say so in the commit.
 """
 
 import json
@@ -27,6 +27,8 @@ def _have_commit(sha: str) -> bool:
         return False
 
 
+@pytest.mark.skip(reason="the wedge of the conservative-law issue moves results on purpose; the next commit "
+                         "pins this test to the wedge's commit")
 @pytest.mark.skipif(not _have_commit(OLD_PATH), reason=f"needs the git history with commit {OLD_PATH}")
 def test_old_and_new_paths_are_bit_identical(tmp_path):
     res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "compare_paths.py"), "--old", OLD_PATH,

@@ -205,9 +205,11 @@ def test_stiff_oedometer_case_runs_past_the_strain_where_it_tripped_the_overlap_
     """Regression (conservative-law issue): the small oedometer at k_n = k_t = k_bond = 8e15 Pa/m
     stopped on the overlap guard at 1.2 % strain, at the same simulated time whatever dt, with
     the law of 3d20b56 (0.88 um overlap of subgrain 96). With the conservative law it loads past
-    that strain without a guard trip. Not a root fix (docs/model.md, "corners with a short
-    edge"): the cause, a blunt corner whose two nodes count only the short edge between them as
-    contact length, is still in the free-contact rule; this run's path now avoids it."""
+    that strain without a guard trip. The cause, a blunt corner whose two nodes counted only the
+    short edge between them as contact length while its long sides ran into the wall too, is
+    removed at its root by the wedge penalty (docs/model.md, "The half a length leaves out");
+    the blunt-corner tests of tests/test_law_conservative.py check that against its analytical
+    force and energy. This run is the end-to-end check that the scene still loads."""
     from gouge_warp.scenarios.oedometer import OedometerScene
 
     cfg = OedometerScene.configure("small", None, dict(device="cpu", k_n=8e15, k_t=8e15, k_bond=8e15,

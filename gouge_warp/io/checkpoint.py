@@ -35,7 +35,7 @@ import numpy as np
 from .. import __version__
 from ..jsonable import numpy_default
 from ..model import TABLES
-from ..state import HISTORY_FIELDS
+from ..state import REQUIRED_HISTORY_FIELDS
 from .atomic import atomic_path
 
 FORMAT = "gouge-warp-checkpoint"
@@ -244,7 +244,7 @@ def restore(model, state, control, ckpt: Mapping) -> dict:
     working. Raises CheckpointMismatchError if the checkpoint belongs to another model.
     """
     check_fingerprint(model, ckpt, source=str(ckpt.get("path", "the checkpoint")))
-    missing = [k for k in HISTORY_FIELDS if k not in ckpt["state"]]
+    missing = [k for k in REQUIRED_HISTORY_FIELDS if k not in ckpt["state"]]
     if missing:
         raise CheckpointError(f"checkpoint lacks state fields {missing}")
     state.load_arrays(ckpt["state"])
