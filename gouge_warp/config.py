@@ -108,6 +108,9 @@ def common_params() -> list[Param]:
         Param("node_spacing", None, "m", 0, None, "extra contour nodes on subgrain edges (None: vertices only)",
               nullable=True),
         Param("skin", None, "m", 0, None, "broadphase skin (None: 0.1 x the median segment length)", nullable=True),
+        Param("overlap_fraction", None, "-", 0, 0.5, "overlap guard: a contact overlap deeper than this fraction of "
+              "the median subgrain size stops the run (None: the scene's own, 0.2; 0.4 for the Brazilian disc)",
+              nullable=True),
         Param("lattice_noise", 0.3, "-", 0, 0.5, "seed noise of the subgrain lattice, fraction of subgrain_size",
               low_open=False),
         Param("check_interval", 200, "steps", 1, None, "steps between status checks", kind=int, low_open=False),

@@ -59,7 +59,8 @@ class Runner:
         builder = scene.make_builder()
         scene.build(builder, scene.sample)
         scene.law = ContactLaw(**c.law_dict())
-        opts = ContactOptions(node_spacing=c["node_spacing"], skin=c["skin"], overlap_fraction=scene.overlap_fraction)
+        guard = scene.overlap_fraction if c["overlap_fraction"] is None else c["overlap_fraction"]
+        opts = ContactOptions(node_spacing=c["node_spacing"], skin=c["skin"], overlap_fraction=guard)
         scene.model = builder.finalize(scene.law, device=scene.device, precision=c["precision"], options=opts)
         overlaps = check_initial_overlaps(scene.model)
         if overlaps:

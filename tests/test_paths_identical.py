@@ -1,7 +1,8 @@
-"""The architecture refactor (#13) moved nothing: the pre-refactor commit and this code give
+"""Changes that should move nothing move nothing: a pinned commit and this code give
 bit-identical checkpoints, run.h5 files and series on the CPU, for a bonded Brazilian disc, the
 periodic shear with its stress servo through every phase and the oedometer to its final strain
-(benchmarks/compare_paths.py does the runs and the comparison).
+(benchmarks/compare_paths.py does the runs and the comparison). It was the proof of the
+architecture refactor (#13) against its last old commit 5556eb9.
 
 Pinned to OLD_PATH, a commit with the physics of this code. A later change that moves results on
 purpose (new physics) fails this test by design: then move the pin to the commit of that change
@@ -16,7 +17,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-OLD_PATH = "5556eb9"
+OLD_PATH = "7660fd1"  # the wedge (conservative-law issue); before it 5556eb9, the last pre-refactor commit
 
 
 def _have_commit(sha: str) -> bool:
@@ -27,8 +28,6 @@ def _have_commit(sha: str) -> bool:
         return False
 
 
-@pytest.mark.skip(reason="the wedge of the conservative-law issue moves results on purpose; the next commit "
-                         "pins this test to the wedge's commit")
 @pytest.mark.skipif(not _have_commit(OLD_PATH), reason=f"needs the git history with commit {OLD_PATH}")
 def test_old_and_new_paths_are_bit_identical(tmp_path):
     res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "compare_paths.py"), "--old", OLD_PATH,

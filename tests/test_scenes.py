@@ -299,3 +299,14 @@ def test_a_sweep_on_a_two_worker_dask_cluster_reports_a_failing_case_and_resumes
     assert "1 of 2 cases already finished; running 1" in capsys.readouterr().out
     assert finished.stat().st_mtime_ns == stamp  # not run again
 
+
+
+@pytest.mark.parametrize("fraction", [None, 0.25])
+def test_overlap_guard_fraction_is_a_parameter_with_the_scene_default(fraction):
+    """overlap_fraction sets the guard (the Brazilian disc's own 0.4 when not given)."""
+    from gouge_warp.scenarios.runner import Runner
+
+    scene = micro(overlap_fraction=fraction)
+    Runner(scene, progress=False).build()
+    want = 0.4 if fraction is None else fraction
+    assert scene.model.overlap_limit == pytest.approx(want * scene.model.median_size, rel=1e-12)
