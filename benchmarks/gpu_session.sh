@@ -4,7 +4,8 @@
 #   call 1 (carry .gpu/a):  mkdir -p /tmp/wparts && cp .gpu/a/part_* /tmp/wparts/
 #   call 2 (carry .gpu/b):  GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh main
 #   call 3..:               GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh poll 560
-# or, for the reference runs alone: REFS="shear oedometer" REF_WALL=540 ... gpu_session.sh refs,
+# or, for the reference runs alone: REFS="shear oedometer" REF_WALL=540 ... gpu_session.sh refs
+# (SET_<scene>="--set key=value ..." adds settings to that scene's run),
 # then ... gpu_session.sh resume (same warm machine) to continue them. Costs measured on an H100
 # (old law, RESULTS.md): shear reference ~15 min, oedometer ~4 min, Brazilian at 1 mm/s ~14 min,
 # each alone; with 30 device minutes a lease holds the shear and the oedometer (refs, then one
@@ -137,6 +138,7 @@ case "${1:-main}" in
     install_tree && env_on
     for r in ${REFS:-shear oedometer}; do
       p=""; [ "$r" = brazilian ] && p="--preset reference"
+      x="SET_$r"; p="$p ${!x:-}"  # e.g. SET_oedometer="--set overlap_fraction=0.4"
       setsid nohup bash -c "python3 -m gouge_warp run $r $p --device $DEV --set vtk=false --set checkpoint_every_s=60 \
         --set max_wall_time_s=$REF_WALL --out $RUNS/$r-reference --quiet > $RUNS/$r.out 2>&1" < /dev/null > /dev/null 2>&1 &
     done
@@ -157,6 +159,7 @@ case "${1:-main}" in
     done
     for r in ${NEW:-}; do
       p=""; [ "$r" = brazilian ] && p="--preset reference"
+      x="SET_$r"; p="$p ${!x:-}"
       setsid nohup bash -c "python3 -m gouge_warp run $r $p --device $DEV --set vtk=false --set checkpoint_every_s=60 \
         --set max_wall_time_s=$REF_WALL --out $RUNS/$r-reference --quiet > $RUNS/$r.out 2>&1" < /dev/null > /dev/null 2>&1 &
     done
