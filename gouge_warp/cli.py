@@ -1,6 +1,7 @@
 """Command line: ``gouge-warp run | resume | sample | sweep``.
 
     gouge-warp run brazilian --out runs/b1 [--preset quick] [--config FILE] [--set k_n=4.2e15 ...]
+    gouge-warp run brazilian --seeds 0..19 --out runs/cohort   (a cohort: one run per sample seed)
     gouge-warp sample brazilian --seed 3 --out samples/b3
     gouge-warp sweep scenarios/studies/brazilian_cohesion.toml --out runs/cohesion
     gouge-warp resume runs/b1
@@ -51,6 +52,8 @@ def cmd_run(args) -> int:
     out = Path(args.out)
     if (out / "summary.json").exists() and not args.overwrite:
         raise ValueError(f"{out} already holds a finished run (summary.json); use --overwrite or another --out")
+    if args.seeds is not None:
+        return _run_cohort(cls, args, out)
     from gouge_warp.scenarios.runner import run_scene
 
     cfg = _configure(cls, args)
@@ -58,6 +61,23 @@ def cmd_run(args) -> int:
     print(json.dumps({k: v for k, v in summary.items() if not isinstance(v, dict)}, indent=1, default=str))
     print(f"run folder: {out}")
     return 0
+
+
+def _run_cohort(cls, args, out: Path) -> int:
+    """``run SCENE --seeds 0..19``: a cohort of realisations (scenarios/sweep.py run_cohort)."""
+    import csv
+
+    from gouge_warp.config import parse_set, read_config_file
+    from gouge_warp.scenarios.sweep import parse_seeds, run_cohort
+
+    seeds = parse_seeds(args.seeds)
+    base = dict(read_config_file(args.config) if args.config else {}) | parse_set(args.sets)
+    cls.configure(args.preset, None, base | ({"device": args.device} if args.device else {}))  # fail early
+    table = run_cohort(cls.name, seeds, out, base, preset=args.preset, device=args.device, quiet=args.quiet,
+                       workers=args.workers)
+    print(f"cohort of {len(seeds)}: members {table}, statistics {out / 'cohort_stats.csv'}")
+    with open(table) as f:
+        return 1 if any(r["status"] != "ok" for r in csv.DictReader(f)) else 0
 
 
 def cmd_resume(args) -> int:
@@ -86,6 +106,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", help="run folder to create")
     r.add_argument("--overwrite", action="store_true")
     r.add_argument("--list-params", action="store_true", help="print the scene's parameters and exit")
+    r.add_argument("--seeds", default=None, metavar="SEEDS",
+                   help="run a cohort of realisations, one per sample seed (e.g. 0..19 or 0,4,9): a member folder "
+                   "each under --out, the members' table and cohort_stats.csv (mean, spread, standard error)")
+    r.add_argument("--workers", type=int, default=None, help="with --seeds: local Dask worker processes (default: "
+                   "one per GPU, or per CPU core; 0: one after the other here)")
     _add_scene_options(r)
     r.set_defaults(func=cmd_run)
     s = sub.add_parser("resume", help="continue a run from its last checkpoint")

@@ -178,10 +178,90 @@ def run_sweep(path: Path, out: Path, device: str | None = None, quiet: bool = Fa
 
     workers: local worker processes (None: one per GPU or CPU core; 0: run here, one after the
     other). scheduler: the address of an existing Dask cluster instead of a local one."""
+    return run_study(load_study(path), out, device, quiet, preset, workers, scheduler)
+
+
+def parse_seeds(text: str) -> list[int]:
+    """A cohort's seeds: "0..19" (inclusive), "3,7,11", or both ("0..4,10")."""
+    seeds: list[int] = []
+    for part in str(text).split(","):
+        part = part.strip()
+        try:
+            if ".." in part:
+                lo, hi = (int(v) for v in part.split(".."))
+                if hi < lo:
+                    raise ValueError
+                seeds.extend(range(lo, hi + 1))
+            else:
+                seeds.append(int(part))
+        except ValueError:
+            raise ValueError(f"seeds must be integers or ranges like 0..19 separated by commas, got {text!r}") from None
+    if not seeds or min(seeds) < 0 or max(seeds) > 2**31 - 1:
+        raise ValueError(f"seeds must be in [0, 2^31 - 1], got {text!r}")
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"seeds repeat a value: {text!r}")
+    return seeds
+
+
+def run_cohort(scene: str, seeds: list[int], out: Path, base: dict, preset: str | None = None,
+               device: str | None = None, quiet: bool = False, workers: int | None = None,
+               scheduler: str | None = None) -> Path:
+    """``gouge-warp run SCENE --seeds 0..19``: one realisation (sample seed) per case, run as a
+    sweep (the same folders, keys, resume and Dask cluster), then the cohort's statistics:
+    cohort_stats.csv / .json with each summary value's mean, sample standard deviation,
+    standard error, extremes and every member. Returns the members' table (summary.csv)."""
+    if "seed" in base:
+        raise ValueError("give the cohort's seeds with --seeds, not --set seed=...")
+    study = dict(scene=scene, title=f"{scene}: cohort of {len(seeds)} realisations", base=dict(base),
+                 vary={"seed": list(seeds)}, plot={"x": "seed"})
+    table = run_study(study, out, device, quiet, preset, workers, scheduler)
+    write_cohort_stats(table, out)
+    return table
+
+
+def cohort_stats(rows: list[dict]) -> dict:
+    """Statistics over the finished members of a cohort, per numeric summary value."""
+    done = [r for r in rows if r.get("status") == "ok"]
+    stats = {}
+    for key in dict.fromkeys(k for r in done for k in r):
+        if key in ("case", "seed", "status", "error"):
+            continue
+        values = [r.get(key) for r in done]
+        try:
+            v = np.array([float(x) for x in values])
+        except (TypeError, ValueError):
+            continue
+        v = v[np.isfinite(v)]
+        if len(v) == 0:
+            continue
+        std = float(v.std(ddof=1)) if len(v) > 1 else float("nan")
+        stats[key] = dict(n=int(len(v)), mean=float(v.mean()), std=std, sem=std / math.sqrt(len(v)),
+                          min=float(v.min()), max=float(v.max()))
+    return dict(n_members=len(rows), n_finished=len(done), members=[int(r["seed"]) for r in done],
+                failed=[int(r["seed"]) for r in rows if r.get("status") != "ok"], values=stats)
+
+
+def write_cohort_stats(table: Path, out: Path) -> dict:
+    from gouge_warp.jsonable import json_text
+
+    with open(table) as f:
+        rows = list(csv.DictReader(f))
+    stats = cohort_stats(rows)
+    (out / "cohort_stats.json").write_text(json_text(stats))
+    with open(out / "cohort_stats.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["value", "n", "mean", "std", "sem", "min", "max"])
+        for key, s in stats["values"].items():
+            w.writerow([key, s["n"], s["mean"], s["std"], s["sem"], s["min"], s["max"]])
+    return stats
+
+
+def run_study(study: dict, out: Path, device: str | None = None, quiet: bool = False,
+              preset: str | None = None, workers: int | None = None, scheduler: str | None = None) -> Path:
+    """Run every case of a loaded study (see load_study) into ``out``; return the table's path."""
     from gouge_warp.device import resolve_device
     from gouge_warp.scenarios import scene_class
 
-    study = load_study(path)
     if preset is not None:
         study["preset"] = preset
     if workers is not None and not (isinstance(workers, int) and workers >= 0):

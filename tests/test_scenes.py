@@ -310,3 +310,33 @@ def test_overlap_guard_fraction_is_a_parameter_with_the_scene_default(fraction):
     Runner(scene, progress=False).build()
     want = 0.4 if fraction is None else fraction
     assert scene.model.overlap_limit == pytest.approx(want * scene.model.median_size, rel=1e-12)
+
+
+def test_cohort_runs_one_member_per_seed_and_reports_mean_and_spread(tmp_path):
+    """`gouge-warp run brazilian --seeds 0..1`: a member folder per seed (the same runs as two
+    single runs of those seeds) and cohort_stats with the mean and sample std of the members."""
+    from gouge_warp.cli import main
+
+    out = tmp_path / "cohort"
+    args = ["run", "brazilian", "--seeds", "0..1", "--workers", "0", "--quiet", "--out", str(out)]
+    for k, v in (MICRO | dict(max_strain=0.002)).items():
+        args += ["--set", f"{k}={v}"]
+    assert main(args) == 0
+    members = [json.loads((out / f"case_00{i}_seed={i}" / "summary.json").read_text()) for i in (0, 1)]
+    strength = np.array([m["diametral_strength_pa"] for m in members])
+    assert strength[0] != strength[1]  # two realisations, not one run twice
+    stats = json.loads((out / "cohort_stats.json").read_text())
+    assert stats["members"] == [0, 1] and stats["failed"] == []
+    s = stats["values"]["diametral_strength_pa"]
+    assert s["mean"] == pytest.approx(strength.mean(), rel=1e-12)
+    assert s["std"] == pytest.approx(strength.std(ddof=1), rel=1e-12)
+    single = run_scene(micro(max_strain=0.002, seed=1), tmp_path / "single", progress=False)
+    assert single["diametral_strength_pa"] == members[1]["diametral_strength_pa"]
+
+
+@pytest.mark.parametrize("text, message", [("3..1", "ranges"), ("a", "ranges"), ("0,0", "repeat"), ("-1", r"in \[0")])
+def test_cohort_seeds_are_checked(text, message):
+    from gouge_warp.scenarios.sweep import parse_seeds
+
+    with pytest.raises(ValueError, match=message):
+        parse_seeds(text)
