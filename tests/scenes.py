@@ -45,7 +45,9 @@ def momentum(model, state):
 
 
 def random_packing(n_side, r, seed=0, jitter=0.15, speed=0.5, box=None, periodic_x=None):
-    """Hexagons on a jittered square lattice (non-overlapping), random orientations and velocities."""
+    """Hexagons on a jittered square lattice (not overlapping each other), random orientations
+    and velocities. With ``box`` the walls sit at the lattice's edge, so a jittered hexagon may
+    cut one for some seeds (14 of seeds 0 to 23 do; 2, which the energy tests use, does not)."""
     rng = np.random.default_rng(seed)
     b = ModelBuilder(periodic_x=periodic_x)
     pitch = 2.2 * r

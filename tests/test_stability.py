@@ -493,8 +493,10 @@ def test_frictionless_packing_keeps_its_energy_at_a_small_step(device):
     """Nine hexagons rattling in a box, undamped and frictionless, 1e5 steps at dt_safety 0.1.
 
     The law is conservative: what is left is the integrator's error at impacts (a stiffness that
-    switches on mid-step), which shrinks with dt: at the default dt_safety 0.7 the same run
-    ends 1.8 % up, at 0.35 1.7 % down, at 0.1 within 0.05 % (docs/model.md)."""
+    switches on mid-step), which shrinks with dt. Over the 10 seeds of 24 that start without
+    overlap (benchmarks/energy_vs_dt.py, 7660fd1) the final energy is off by 3.3 % RMS (mean
+    +1.7 %) at the default dt_safety 0.7, 1.6 % (mean 0.0 %) at 0.35, 0.38 % at 0.2; this
+    seed at 0.1 within 0.05 % (docs/model.md)."""
     model = _frictionless_box(device)
     sim = Simulator(model, dt_safety=0.1, check_interval=1000)
     state, control = model.state(), model.control()
