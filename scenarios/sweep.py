@@ -209,13 +209,18 @@ def run_cohort(scene: str, seeds: list[int], out: Path, base: dict, preset: str 
     """``gouge-warp run SCENE --seeds 0..19``: one realisation (sample seed) per case, run as a
     sweep (the same folders, keys, resume and Dask cluster), then the cohort's statistics:
     cohort_stats.csv / .json with each summary value's mean, sample standard deviation,
-    standard error, extremes and every member. Returns the members' table (summary.csv)."""
+    standard error, extremes and every member, and the mean curve with its standard error
+    (cohort_curves.csv / .png). Returns the members' table (summary.csv)."""
     if "seed" in base:
         raise ValueError("give the cohort's seeds with --seeds, not --set seed=...")
     study = dict(scene=scene, title=f"{scene}: cohort of {len(seeds)} realisations", base=dict(base),
                  vary={"seed": list(seeds)}, plot={"x": "seed"})
     table = run_study(study, out, device, quiet, preset, workers, scheduler)
-    write_cohort_stats(table, out)
+    stats = write_cohort_stats(table, out)
+    with open(table) as f:
+        done = [out / r["case"] for r in csv.DictReader(f) if r["status"] == "ok"]
+    if stats["n_finished"] >= 2:
+        cohort_curves(scene, done, out)
     return table
 
 
@@ -239,6 +244,67 @@ def cohort_stats(rows: list[dict]) -> dict:
                           min=float(v.min()), max=float(v.max()))
     return dict(n_members=len(rows), n_finished=len(done), members=[int(r["seed"]) for r in done],
                 failed=[int(r["seed"]) for r in rows if r.get("status") != "ok"], values=stats)
+
+
+# the curve a cohort's members are averaged along: (x column, y columns, rows kept)
+COHORT_CURVES = {
+    "brazilian": ("axial_strain", ("sigma_eq", "damage"), None),
+    "oedometer": ("vertical_strain", ("vertical_stress", "damage"), None),
+    "shear": ("shear_displacement", ("friction", "compaction"), ("phase", 3)),  # the shear phase
+}
+
+
+def cohort_curves(scene: str, member_dirs: list[Path], out: Path, n_points: int = 200) -> Path | None:
+    """Each member's series on a common x grid (0 to the smallest last x of the members), and
+    the mean and standard error across members at every point: cohort_curves.csv and a figure
+    (cohort_curves.png, mean with a +-1 standard-error band over the thin member curves).
+    Only the rows where x reaches a new maximum count (x must grow for the interpolation)."""
+    if scene not in COHORT_CURVES or len(member_dirs) < 2:
+        return None
+    xname, ynames, keep = COHORT_CURVES[scene]
+    curves = []
+    for d in member_dirs:
+        data = np.genfromtxt(d / "series.csv", delimiter=",", names=True)
+        if keep is not None:
+            data = data[data[keep[0]] == keep[1]]
+        x = data[xname]
+        ok = np.isfinite(x)
+        data, x = data[ok], x[ok]
+        grows = np.concatenate([[True], x[1:] > np.maximum.accumulate(x)[:-1]])
+        curves.append((x[grows], {y: data[y][grows] for y in ynames}))
+    top = min(c[0][-1] for c in curves if len(c[0]))
+    grid = np.linspace(max(0.0, max(c[0][0] for c in curves)), top, n_points)
+    table = {xname: grid}
+    for y in ynames:
+        ys = np.array([np.interp(grid, c[0], c[1][y]) for c in curves])
+        table[f"{y}_mean"] = ys.mean(axis=0)
+        table[f"{y}_sem"] = ys.std(axis=0, ddof=1) / math.sqrt(len(curves))
+        table[f"_{y}_members"] = ys
+    path = out / "cohort_curves.csv"
+    cols = [k for k in table if not k.startswith("_")]
+    np.savetxt(path, np.column_stack([table[k] for k in cols]), delimiter=",", header=",".join(cols), comments="")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(ynames), figsize=(5 * len(ynames), 4), dpi=120, squeeze=False)
+    for ax, y in zip(axes[0], ynames):
+        for member in table[f"_{y}_members"]:
+            ax.plot(grid, member, color="0.7", lw=0.6)
+        m, e = table[f"{y}_mean"], table[f"{y}_sem"]
+        ax.fill_between(grid, m - e, m + e, alpha=0.35, label="mean +- standard error")
+        ax.plot(grid, m, lw=1.5)
+        ax.set_xlabel(xname)
+        ax.set_ylabel(y)
+        ax.ticklabel_format(axis="both", style="sci", scilimits=(-2, 3))
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(f"{scene}: {len(curves)} members")
+    fig.tight_layout()
+    fig.savefig(out / "cohort_curves.png")
+    plt.close(fig)
+    return path
 
 
 def write_cohort_stats(table: Path, out: Path) -> dict:

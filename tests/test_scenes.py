@@ -330,6 +330,12 @@ def test_cohort_runs_one_member_per_seed_and_reports_mean_and_spread(tmp_path):
     s = stats["values"]["diametral_strength_pa"]
     assert s["mean"] == pytest.approx(strength.mean(), rel=1e-12)
     assert s["std"] == pytest.approx(strength.std(ddof=1), rel=1e-12)
+    curves = np.genfromtxt(out / "cohort_curves.csv", delimiter=",", names=True)
+    series = [np.genfromtxt(out / f"case_00{i}_seed={i}" / "series.csv", delimiter=",", names=True) for i in (0, 1)]
+    at = [np.interp(curves["axial_strain"][-1], d["axial_strain"], d["sigma_eq"]) for d in series]
+    assert curves["sigma_eq_mean"][-1] == pytest.approx(np.mean(at), rel=1e-9)
+    assert curves["sigma_eq_sem"][-1] == pytest.approx(abs(at[0] - at[1]) / 2, rel=1e-9)
+    assert (out / "cohort_curves.png").exists()
     single = run_scene(micro(max_strain=0.002, seed=1), tmp_path / "single", progress=False)
     assert single["diametral_strength_pa"] == members[1]["diametral_strength_pa"]
 
