@@ -122,7 +122,12 @@ def run_case(scene: str, config: dict, run_dir: str, quiet: bool = True) -> dict
 
 
 def _pin_worker_gpu(dask_worker) -> None:  # runs once on each worker of a local GPU cluster
-    os.environ["GOUGE_WARP_WORKER_GPU"] = str(dask_worker.name)
+    """Worker k runs its cases on GPU k modulo the GPU count: one worker per GPU by default,
+    or several sharing each GPU when asked for more workers than there are GPUs."""
+    import warp as wp
+
+    count = max(1, wp.get_cuda_device_count())
+    os.environ["GOUGE_WARP_WORKER_GPU"] = str(int(dask_worker.name) % count)
 
 
 def _local_cluster(n_workers: int, gpus: bool):
