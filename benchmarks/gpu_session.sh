@@ -5,7 +5,8 @@
 #   call 2 (carry .gpu/b):  GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh main
 #   call 3..:               GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh poll 560
 # or, for the reference runs alone: REFS="shear oedometer" REF_WALL=540 ... gpu_session.sh refs
-# (SET_<scene>="--set key=value ..." adds settings to that scene's run),
+# (SCENE:TAG runs a second case of a scene into TAG-reference; SET_TAG="--set key=value ..." adds
+# settings to that run),
 # then ... gpu_session.sh resume (same warm machine) to continue them. Costs measured on an H100
 # (old law, RESULTS.md): shear reference ~15 min, oedometer ~4 min, Brazilian at 1 mm/s ~14 min,
 # each alone; with 30 device minutes a lease holds the shear and the oedometer (refs, then one
@@ -137,10 +138,13 @@ case "${1:-main}" in
     fi
     install_tree && env_on
     for r in ${REFS:-shear oedometer}; do
-      p=""; [ "$r" = brazilian ] && p="--preset reference"
-      x="SET_$r"; p="$p ${!x:-}"  # e.g. SET_oedometer="--set overlap_fraction=0.4"
-      setsid nohup bash -c "python3 -m gouge_warp run $r $p --device $DEV --set vtk=false --set checkpoint_every_s=60 \
-        --set max_wall_time_s=$REF_WALL --out $RUNS/$r-reference --quiet > $RUNS/$r.out 2>&1" < /dev/null > /dev/null 2>&1 &
+      # SCENE or SCENE:TAG (a second run of the same scene, in TAG-reference); SET_TAG (or SET_SCENE)
+      # adds settings, e.g. REFS="oedometer oedometer:oedguard04" SET_oedguard04="--set overlap_fraction=0.4"
+      sc=${r%%:*}; tag=${r#*:}
+      p=""; [ "$sc" = brazilian ] && p="--preset reference"
+      x="SET_$tag"; p="$p ${!x:-}"
+      setsid nohup bash -c "python3 -m gouge_warp run $sc $p --device $DEV --set vtk=false --set checkpoint_every_s=60 \
+        --set max_wall_time_s=$REF_WALL --out $RUNS/$tag-reference --quiet > $RUNS/$tag.out 2>&1" < /dev/null > /dev/null 2>&1 &
     done
     sleep 2; echo "reference runs started at $(elapsed) s"
     GOUGE_WARP_TEST_DEVICES=$DEV timeout $TESTS_T python3 -m pytest -q -p no:cacheprovider -k cuda tests/ \
