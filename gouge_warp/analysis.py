@@ -85,12 +85,21 @@ def young_modulus_hondros(strain: np.ndarray, sigma_eq: np.ndarray, alpha: float
 
 
 def weibull_size_fit(size_ratio: np.ndarray, strength: np.ndarray) -> dict:
-    """Fit sigma_f = A (D/d)^(-2/m) by least squares in log-log; returns m and A.
+    """Fit sigma_f = A (D/d)^(-2/m) by least squares in log-log; returns m and A, the exponent
+    -2/m with its standard error (from the residuals; NaN with fewer than three points), and the
+    m that the exponent +-2 standard errors give (an approximate 95 % range).
 
     A negative fitted exponent -2/m means strength falls with D/d (m > 0)."""
     x, y = np.log(np.asarray(size_ratio, float)), np.log(np.asarray(strength, float))
+    nan = float("nan")
     if len(np.unique(x)) < 2:
-        return dict(weibull_modulus=float("nan"), prefactor_pa=float("nan"), exponent=float("nan"))
+        return dict(weibull_modulus=nan, prefactor_pa=nan, exponent=nan, exponent_se=nan, weibull_modulus_range=[nan, nan])
     b, a = np.polyfit(x, y, 1)
     m = -2.0 / b if b != 0 else float("inf")
-    return dict(weibull_modulus=float(m), prefactor_pa=float(math.exp(a)), exponent=float(b))
+    se = nan
+    if len(x) > 2:
+        resid = y - (a + b * x)
+        se = float(math.sqrt(resid @ resid / (len(x) - 2) / ((x - x.mean()) @ (x - x.mean()))))
+    lo, hi = sorted(float(-2.0 / e) if e != 0 else float("inf") for e in (b - 2 * se, b + 2 * se)) if se == se else (nan, nan)
+    return dict(weibull_modulus=float(m), prefactor_pa=float(math.exp(a)), exponent=float(b), exponent_se=se,
+                weibull_modulus_range=[lo, hi])

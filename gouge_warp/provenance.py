@@ -2,15 +2,20 @@
 
 from __future__ import annotations
 
+import functools
 import os
 import subprocess
 from pathlib import Path
 
 
+@functools.cache
 def code_commit() -> str | None:
     """Short commit of the code that runs, with "-dirty" when tracked files differ from it; None
     outside a git checkout. GOUGE_WARP_COMMIT names it where the tree travels without its .git
-    (a copy on a GPU machine)."""
+    (a copy on a GPU machine). Read once per process: a long-lived process (a sweep's worker)
+    keeps running the code it imported while the checkout moves on, and its later runs must not
+    name a newer commit (the first read comes with the process's first run, seconds after its
+    imports)."""
     if os.environ.get("GOUGE_WARP_COMMIT"):
         return os.environ["GOUGE_WARP_COMMIT"]
     here = Path(__file__).resolve().parent

@@ -38,3 +38,20 @@ def test_linear_slope_and_weibull_fit_recover_known_values():
     r = np.array([10, 20, 40, 80.0])
     fit = weibull_size_fit(r, 3e8 * r ** (-2 / 6.0))
     assert fit["weibull_modulus"] == pytest.approx(6.0, rel=1e-9)
+
+
+def test_weibull_fit_standard_error_is_the_regression_one():
+    """The exponent's standard error is ordinary least squares' (checked against scipy's
+    linregress) and the m range is -2 / (exponent -+ 2 SE)."""
+    from scipy.stats import linregress
+
+    rng = np.random.default_rng(1)
+    r = np.repeat([10.0, 20.0, 40.0], 6)
+    s = 4e8 * r ** (-2 / 8.0) * np.exp(rng.normal(0, 0.08, r.size))
+    fit = weibull_size_fit(r, s)
+    ref = linregress(np.log(r), np.log(s))
+    assert fit["exponent"] == pytest.approx(ref.slope, rel=1e-12)
+    assert fit["exponent_se"] == pytest.approx(ref.stderr, rel=1e-9)
+    lo, hi = fit["weibull_modulus_range"]
+    assert lo == pytest.approx(-2 / (ref.slope - 2 * ref.stderr)) and hi == pytest.approx(-2 / (ref.slope + 2 * ref.stderr))
+    assert lo < fit["weibull_modulus"] < hi
