@@ -573,6 +573,11 @@ class Model:
             key = np.minimum(a, partner).astype(np.int64) * self.n_bodies + np.maximum(a, partner)
             pair_key = self.bond_pairs_np[:, 0] * self.n_bodies + self.bond_pairs_np[:, 1]
             sel = np.flatnonzero((partner >= 0) & np.isin(key, pair_key) & (np.abs(gap) <= self.law.gap_ini))
+            # The bond table in a canonical order, by node then partner: a node's slots are in the
+            # order its cell lists them, which on CUDA depends on the atomics of the grid build,
+            # and a resume rebuilds the model and checks the table against the checkpoint's. (On
+            # the CPU the cell order is by segment id, so by partner: this changes nothing there.)
+            sel = sel[np.lexsort((partner[sel], node[sel]))]
             bond_node, bond_partner = node[sel].astype(np.int32), partner[sel].astype(np.int32)
             lc, wedge = self._bond_contact_lengths(bond_node, bond_partner, node, partner, gap)
             self._set_bonds(bond_node, bond_partner, gap[sel].astype(np.float64),

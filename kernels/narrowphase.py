@@ -288,7 +288,10 @@ def build(precision: str, periodic: bool):
             if slot < 0:
                 overflow = overflow + 1
             if slot >= 0:
-                if score < cand.score[base + slot]:
+                # an exact tie goes to the lower segment id: the cell's order (atomics on CUDA)
+                # must not choose the contact
+                best = cand.score[base + slot]
+                if score < best or (score == best and seg < cand.segment[base + slot]):
                     cand.score[base + slot] = score
                     cand.segment[base + slot] = seg
                     cand.gap[base + slot] = gap

@@ -175,3 +175,28 @@ def test_damage_hand_built_case(device):
     assert dmg.grain(state) == pytest.approx({0: 0.75, 1: 0.0})
     dmg.reset(state)
     assert dmg.sample(state, relative=True) == 0.0
+
+
+def test_bond_table_is_in_a_canonical_order_and_the_same_on_every_build(device):
+    """The bond table is sorted by node, then partner, and a second finalize of the same scene
+    gives the same table and fingerprint: a resume rebuilds the model and checks it against the
+    checkpoint's (on CUDA a node's slots come in the grid build's atomic order, which used to
+    reorder the table and made a bonded run's checkpoint unresumable on a GPU)."""
+    from gouge_warp.io.checkpoint import model_fingerprint
+
+    def build():
+        b = ModelBuilder()
+        for i in range(3):
+            for j in range(3):
+                b.add_body(rect(i * A, j * A, A, A), grain=0)
+        b.add_bonds([(3 * i + j, 3 * (i + 1) + j) for i in range(2) for j in range(3)] + [
+            (3 * i + j, 3 * i + j + 1) for i in range(3) for j in range(2)])
+        law = ContactLaw(k_n=KN, k_t=KN, k_bond=KN, t_bond=T_BOND, c_bond=C_BOND, gap_ini=1e-10)
+        return b.finalize(law, device=device)
+
+    m1, m2 = build(), build()
+    key = m1.bond_node_np.astype(np.int64) * m1.n_bodies + m1.bond_partner_np
+    assert np.all(np.diff(key) > 0)
+    for name in ("bond_node_np", "bond_partner_np", "bond_segment_np", "bond_lc_np", "bond_gap0_np", "bond_xi0_np"):
+        assert np.array_equal(getattr(m1, name), getattr(m2, name)), name
+    assert model_fingerprint(m1) == model_fingerprint(m2)
