@@ -87,7 +87,8 @@ pack_checkpoints() {  # the newest checkpoint of each unfinished run, to resume 
 
 wait_until() {  # $1: seconds since the call started; returns early once no reference run is running
   while [ "$(elapsed)" -lt "$1" ]; do
-    if ! pgrep -f "gouge_warp run" >/dev/null && ! pgrep -f "speed_vs_error" >/dev/null; then break; fi
+    # (resumed runs count too: the resume mode returned at once on the H200 when only "run" did)
+    if ! pgrep -f "gouge_warp (run|resume)" >/dev/null && ! pgrep -f "speed_vs_error" >/dev/null; then break; fi
     sleep 10
   done
 }
