@@ -54,6 +54,8 @@ def cmd_run(args) -> int:
         raise ValueError(f"{out} already holds a finished run (summary.json); use --overwrite or another --out")
     if args.seeds is not None:
         return _run_cohort(cls, args, out)
+    if args.workers is not None:
+        raise ValueError("--workers goes with --seeds (a cohort); a single run uses one process")
     from gouge_warp.scenarios.runner import run_scene
 
     cfg = _configure(cls, args)
@@ -65,8 +67,6 @@ def cmd_run(args) -> int:
 
 def _run_cohort(cls, args, out: Path) -> int:
     """``run SCENE --seeds 0..19``: a cohort of realisations (scenarios/sweep.py run_cohort)."""
-    import csv
-
     from gouge_warp.config import parse_set, read_config_file
     from gouge_warp.scenarios.sweep import parse_seeds, run_cohort
 
@@ -76,6 +76,13 @@ def _run_cohort(cls, args, out: Path) -> int:
     table = run_cohort(cls.name, seeds, out, base, preset=args.preset, device=args.device, quiet=args.quiet,
                        workers=args.workers)
     print(f"cohort of {len(seeds)}: members {table}, statistics {out / 'cohort_stats.csv'}")
+    return _exit_code(table)
+
+
+def _exit_code(table: Path) -> int:
+    """1 when a case of a sweep's (or cohort's) table failed, else 0."""
+    import csv
+
     with open(table) as f:
         return 1 if any(r["status"] != "ok" for r in csv.DictReader(f)) else 0
 
@@ -90,12 +97,9 @@ def cmd_resume(args) -> int:
 def cmd_sweep(args) -> int:
     from gouge_warp.scenarios.sweep import run_sweep
 
-    import csv
-
     table = run_sweep(Path(args.file), Path(args.out), device=args.device, quiet=args.quiet, preset=args.preset,
                       workers=args.workers, scheduler=args.scheduler)
-    with open(table) as f:
-        return 1 if any(r["status"] != "ok" for r in csv.DictReader(f)) else 0
+    return _exit_code(table)
 
 
 def build_parser() -> argparse.ArgumentParser:
