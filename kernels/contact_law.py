@@ -350,7 +350,10 @@ def build(precision: str, bonded: bool):
                     fw_pn, fw_pt, fw_qn, fw_qt = wedge_forces(-gap, wp.dot(pq, n), wp.dot(pq, tang), cand_xi[slot],
                                                               seg_length[cand_segment[slot]], len_q,
                                                               scalar(0.5) * law.k_n)
-                sigma_n, sigma_t, delta_t, active, sliding = free_stress(gap, delta_t, (fw_pn + fw_qn) / lc, law)
+                sigma_w = zero  # the wedge's normal force per unit L_c, for the Coulomb cap
+                if lc > zero:  # (a zero length: a node between inactive seam edges of a wall)
+                    sigma_w = (fw_pn + fw_qn) / lc
+                sigma_n, sigma_t, delta_t, active, sliding = free_stress(gap, delta_t, sigma_w, law)
             else:
                 wedge = 0
             fn = lc * sigma_n
@@ -374,7 +377,7 @@ def build(precision: str, bonded: bool):
             history_wedge[slot] = wedge
             if active != 0:
                 scatter_pair_force(body_f, a, b, (fn + fw_pn) * n - (ft - fw_pt) * tang, arm_ca, arm_b)
-                if node_q >= 0:
+                if fw_qn != zero or fw_qt != zero:  # (most wedges end before Q's side of B)
                     # at Q itself on A, and at the same point on B (its arm from P's projection)
                     arm_q = frames_offset[node_q]
                     scatter_pair_force(body_f, a, b, fw_qn * n + fw_qt * tang, arm_q,
