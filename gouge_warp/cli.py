@@ -80,7 +80,7 @@ def _run_cohort(cls, args, out: Path) -> int:
 
 
 def _exit_code(table: Path) -> int:
-    """1 when a case of a sweep's (or cohort's) table failed, else 0."""
+    """1 when a case of a sweep's (or cohort's) table failed or was not run, else 0."""
     import csv
 
     with open(table) as f:
@@ -98,7 +98,7 @@ def cmd_sweep(args) -> int:
     from gouge_warp.scenarios.sweep import run_sweep
 
     table = run_sweep(Path(args.file), Path(args.out), device=args.device, quiet=args.quiet, preset=args.preset,
-                      workers=args.workers, scheduler=args.scheduler)
+                      workers=args.workers, scheduler=args.scheduler, collect_only=args.collect_only)
     return _exit_code(table)
 
 
@@ -132,6 +132,8 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--quiet", action="store_true")
     w.add_argument("--workers", type=int, default=None, help="local Dask worker processes (default: one per GPU, "
                    "or per CPU core; 0: run the cases here, one after the other)")
+    w.add_argument("--collect-only", action="store_true", help="run nothing: the table and plots of the cases "
+                   "already finished in --out (a sweep stopped part-way), the others listed as 'not run'")
     w.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="run on an existing Dask cluster (e.g. tcp://host:8786) instead of a local one")
     w.set_defaults(func=cmd_sweep)

@@ -178,12 +178,15 @@ def _execute(jobs: list[tuple[str, dict, str]], workers: int | None, scheduler: 
 
 
 def run_sweep(path: Path, out: Path, device: str | None = None, quiet: bool = False,
-              preset: str | None = None, workers: int | None = None, scheduler: str | None = None) -> Path:
+              preset: str | None = None, workers: int | None = None, scheduler: str | None = None,
+              collect_only: bool = False) -> Path:
     """Run every case of the study file ``path`` into ``out``; return the summary table's path.
 
     workers: local worker processes (None: one per GPU or CPU core; 0: run here, one after the
-    other). scheduler: the address of an existing Dask cluster instead of a local one."""
-    return run_study(load_study(path), out, device, quiet, preset, workers, scheduler)
+    other). scheduler: the address of an existing Dask cluster instead of a local one.
+    collect_only: run nothing; the table and plots of the cases already finished (the others
+    are listed with status "not run"), e.g. of a sweep stopped part-way."""
+    return run_study(load_study(path), out, device, quiet, preset, workers, scheduler, collect_only)
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -328,7 +331,8 @@ def write_cohort_stats(table: Path, out: Path) -> dict:
 
 
 def run_study(study: dict, out: Path, device: str | None = None, quiet: bool = False,
-              preset: str | None = None, workers: int | None = None, scheduler: str | None = None) -> Path:
+              preset: str | None = None, workers: int | None = None, scheduler: str | None = None,
+              collect_only: bool = False) -> Path:
     """Run every case of a loaded study (see load_study) into ``out``; return the table's path."""
     from gouge_warp.device import resolve_device
     from gouge_warp.scenarios import scene_class
@@ -350,11 +354,18 @@ def run_study(study: dict, out: Path, device: str | None = None, quiet: bool = F
     folders = [out / f"case_{i:03d}_{case_name(case, names)}" for i, case in enumerate(all_cases)]
     keys = [case_key(dict(c)) for c in configs]
     todo = [i for i in range(len(all_cases)) if not _finished(folders[i], keys[i])]
+    if collect_only:
+        print(f"collecting only: {len(all_cases) - len(todo)} of {len(all_cases)} cases finished; the other "
+              f"{len(todo)} are listed as not run", flush=True)
+    skipped = set(todo) if collect_only else set()
+    todo = [] if collect_only else todo
     for i in todo:
         if folders[i].exists():
             print(f"  {folders[i].name}: no finished run of this configuration: running it again from the start",
                   flush=True)
-    print(f"{len(all_cases) - len(todo)} of {len(all_cases)} cases already finished; running {len(todo)}", flush=True)
+    if not collect_only:
+        print(f"{len(all_cases) - len(todo)} of {len(all_cases)} cases already finished; running {len(todo)}",
+              flush=True)
     run_device = resolve_device(configs[0]["device"]) if configs else "cpu"
     results = dict(zip(todo, _execute([(study["scene"], dict(configs[i]), str(folders[i])) for i in todo],
                                       workers, scheduler, run_device, quiet)))
@@ -362,6 +373,9 @@ def run_study(study: dict, out: Path, device: str | None = None, quiet: bool = F
     failed = []
     for i, case in enumerate(all_cases):
         run_dir = folders[i]
+        if i in skipped:
+            rows.append({"case": run_dir.name} | {n: case[n] for n in names} | {"status": "not run"})
+            continue
         result = results.get(i, {"status": "ok"})
         if result["status"] != "ok":
             print(f"  {run_dir.name} failed (its folder keeps run.log and the series so far): {result['error']}",

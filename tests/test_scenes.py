@@ -194,7 +194,13 @@ def test_a_failed_sweep_case_is_recorded_and_the_others_run(tmp_path, monkeypatc
     assert (out / rows[0]["case"] / "run.log").exists() and (out / "study_strains.png").exists()
     ok_summary = out / rows[1]["case"] / "summary.json"
     before = ok_summary.stat().st_mtime_ns
+    # --collect-only runs nothing: the failed case is listed as not run, the finished one kept
     monkeypatch.setattr(OedometerScene, "measure", original)
+    assert main(["sweep", str(study), "--out", str(out), "--device", "cpu", "--quiet", "--collect-only"]) == 1
+    rows = list(csv.DictReader(open(out / "summary.csv")))
+    assert [r["status"] for r in rows] == ["not run", "ok"]
+    assert not (out / rows[0]["case"] / "summary.json").exists()
+    assert ok_summary.stat().st_mtime_ns == before
     run_sweep(study, out, device="cpu", quiet=True)
     rows = list(csv.DictReader(open(out / "summary.csv")))
     assert [r["status"] for r in rows] == ["ok", "ok"]
