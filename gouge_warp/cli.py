@@ -2,6 +2,7 @@
 
     gouge-warp run brazilian --out runs/b1 [--preset quick] [--config FILE] [--set k_n=4.2e15 ...]
     gouge-warp run brazilian --seeds 0..19 --out runs/cohort   (a cohort: one run per sample seed)
+    gouge-warp run brazilian --seeds 0..19 --batch 20 --out runs/cohort   (the same, stepped as one batch)
     gouge-warp sample brazilian --seed 3 --out samples/b3
     gouge-warp sweep scenarios/studies/brazilian_cohesion.toml --out runs/cohesion
     gouge-warp resume runs/b1
@@ -54,8 +55,8 @@ def cmd_run(args) -> int:
         raise ValueError(f"{out} already holds a finished run (summary.json); use --overwrite or another --out")
     if args.seeds is not None:
         return _run_cohort(cls, args, out)
-    if args.workers is not None:
-        raise ValueError("--workers goes with --seeds (a cohort); a single run uses one process")
+    if args.workers is not None or args.batch is not None:
+        raise ValueError("--workers and --batch go with --seeds (a cohort); a single run uses one process")
     from gouge_warp.scenarios.runner import run_scene
 
     cfg = _configure(cls, args)
@@ -74,7 +75,7 @@ def _run_cohort(cls, args, out: Path) -> int:
     base = dict(read_config_file(args.config) if args.config else {}) | parse_set(args.sets)
     cls.configure(args.preset, None, base | ({"device": args.device} if args.device else {}))  # fail early
     table = run_cohort(cls.name, seeds, out, base, preset=args.preset, device=args.device, quiet=args.quiet,
-                       workers=args.workers)
+                       workers=args.workers, batch=args.batch)
     print(f"cohort of {len(seeds)}: members {table}, statistics {out / 'cohort_stats.csv'}")
     return _exit_code(table)
 
@@ -98,7 +99,8 @@ def cmd_sweep(args) -> int:
     from gouge_warp.scenarios.sweep import run_sweep
 
     table = run_sweep(Path(args.file), Path(args.out), device=args.device, quiet=args.quiet, preset=args.preset,
-                      workers=args.workers, scheduler=args.scheduler, collect_only=args.collect_only)
+                      workers=args.workers, scheduler=args.scheduler, collect_only=args.collect_only,
+                      batch=args.batch)
     return _exit_code(table)
 
 
@@ -115,6 +117,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "each under --out, the members' table and cohort_stats.csv (mean, spread, standard error)")
     r.add_argument("--workers", type=int, default=None, help="with --seeds: local Dask worker processes (default: "
                    "one per GPU, or per CPU core; 0: one after the other here)")
+    r.add_argument("--batch", type=int, default=None, metavar="N", help="cases stepped together as the worlds of one batch (one launch per stage for all; each "
+                   "member's results are those of its single run). Default: 1 on the CPU, on a GPU the cases shared "
+                   "evenly over the workers")
     _add_scene_options(r)
     r.set_defaults(func=cmd_run)
     s = sub.add_parser("resume", help="continue a run from its last checkpoint")
@@ -132,6 +137,9 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--quiet", action="store_true")
     w.add_argument("--workers", type=int, default=None, help="local Dask worker processes (default: one per GPU, "
                    "or per CPU core; 0: run the cases here, one after the other)")
+    w.add_argument("--batch", type=int, default=None, metavar="N", help="cases stepped together as the worlds of one batch (one launch per stage for all; each "
+                   "member's results are those of its single run). Default: 1 on the CPU, on a GPU the cases shared "
+                   "evenly over the workers")
     w.add_argument("--collect-only", action="store_true", help="run nothing: the table and plots of the cases "
                    "already finished in --out (a sweep stopped part-way), the others listed as 'not run'")
     w.add_argument("--scheduler", default=None, metavar="ADDRESS",

@@ -23,7 +23,10 @@ FIELDS = (
     Field("build_q", "vec3", "n_bodies", "m, m, rad", "body poses at the last grid build", init="model:body_q0"),
     Field("cell_count", "int32", "n_cells", "1", "segments listed per cell (counts past the capacity)"),
     Field("cell_items", "int32", "n_cell_items", "1", "segment ids, cell_capacity per cell"),
-    Field("rebuild_flag", "int32", "one", "1", "1: rebuild the grid in this step (a fresh state builds it)", init=1),
+    Field("rebuild_flag", "int32", "n_worlds", "1", "1: rebuild the world's grid in this step (a fresh state builds it)",
+          init=1),
+    Field("rebuild_count", "int32", "n_worlds", "1", "grid rebuilds of each world in this State's life (a batch's "
+          "per-world count; the status word's REBUILDS is the checkpointed one)", checkpoint=False),
     # committed history
     Field("slot_partner", "int32", "n_slots", "1", "partner body of each slot, -1 empty (bonds pre-filled)",
           init="model:slot_partner0"),
@@ -69,12 +72,11 @@ class Contacts:
     def grid_data(self):
         if "grid" not in self._data:
             m = self.model
-            s = m.types.scalar
+            Grid, _ = grid_struct(m.precision)
             self._data["grid"] = fill(
-                grid_struct(m.precision)(), origin=m.types.vec2(*m.grid_origin), inv_cell=s(1.0 / m.cell_size),
-                nx=m.nx, ny=m.ny, n_cells=m.n_cells, capacity=m.cell_capacity, inflate=s(m.inflate),
-                half_skin=s(0.5 * m.skin), period=s(m.period), cell_count=self.cell_count,
-                cell_items=self.cell_items, build_q=self.build_q, rebuild_flag=self.rebuild_flag)
+                Grid(), layout=m.grid_layout, n_cells=m.n_cells, capacity=m.cell_capacity, cell_world=m.cell_world,
+                cell_count=self.cell_count, cell_items=self.cell_items, build_q=self.build_q,
+                rebuild_flag=self.rebuild_flag, rebuild_count=self.rebuild_count)
         return self._data["grid"]
 
     def slots_data(self):

@@ -22,6 +22,7 @@ from .declared import Field, warp_dtype
 from .detection import detect_contacts
 from .device import resolve_device
 from .errors import GeometryError
+from .kernels.broadphase import grid_struct
 from .kernels.contact_law import law_struct
 from .kernels.data import fill, structs_for
 from .kernels.integrate import control_structs, node_frames
@@ -323,6 +324,8 @@ FIELDS = tuple(replace(f, checkpoint=False) for f in (
     Field("body_inv_inertia", "scalar", "n_bodies", "1/(kg m)", "inverse polar inertia, 0 for walls"),
     Field("body_kinematic", "int32", "n_bodies", "1", "1 for walls"),
     Field("body_radius", "scalar", "n_bodies", "m", "largest centroid-to-node distance"),
+    Field("body_world", "int32", "n_bodies", "1", "the world of each body (0 in a single scene; Model.batch)"),
+    Field("cell_world", "int32", "n_cells", "1", "the world of each grid cell"),
     Field("node_body", "int32", "n_nodes", "1", "body of each node"),
     Field("node_next", "int32", "n_nodes", "1", "next node (segment k runs from node k to node_next[k])"),
     Field("node_prev", "int32", "n_nodes", "1", "previous node"),
@@ -523,15 +526,25 @@ class Model:
             self._put(name, getattr(self, name + "_np"))
         self._put("body_q0", self.q0_np)
         self._put("body_qd0", self.qd0_np)
+        self.n_worlds = 1
+        self._put("body_world", np.zeros(self.n_bodies, dtype=np.int32))
+        self._put("cell_world", np.zeros(self.n_cells, dtype=np.int32))
+        self.world_structs = [self._own_world_structs()]
+        self._make_data()
         S = structs_for(self.precision)
+        # the node frames at the initial poses, by the kernel a step uses (bit for bit the same)
+        self._put("node_offset0", np.zeros((self.n_nodes, 2)))
+        self._put("node_normal0", np.zeros((self.n_nodes, 2)))
+        node_frames(self, self.body_q0, fill(S.NodeFrames(), offset=self.node_offset0, normal=self.node_normal0))
+
+    def _own_world_structs(self) -> dict:
+        """This model's constants as the per-world structs the kernels index by world: the
+        detection distances, the law, the integration's constants and the grid layout."""
+        S, T = structs_for(self.precision), self.types
         scalar = T.scalar
+        Grid, GridLayout = grid_struct(self.precision)
         constants = self.law.kernel_constants()
-        self.data = SimpleNamespace(
-            contour=fill(S.Contour(), node_body=self.node_body, node_prev=self.node_prev, node_next=self.node_next,
-                         node_local=self.node_local, node_normal_local=self.node_normal_local,
-                         seg_active=self.seg_active, seg_length=self.seg_length),
-            bodies=fill(S.Bodies(), inv_mass=self.body_inv_mass, inv_inertia=self.body_inv_inertia,
-                        kinematic=self.body_kinematic, radius=self.body_radius),
+        return dict(
             detection=fill(detection_struct(self.precision)(), slots=self.slots, detection=scalar(self.detection),
                            penetration_limit=scalar(self.penetration_limit),
                            new_contact_limit=scalar(self.new_contact_limit), tie_eps=scalar(TIE_EPS),
@@ -542,11 +555,29 @@ class Model:
             motion=fill(control_structs(self.precision)[1](), gravity=T.vec2(*self.gravity),
                         period_x0=scalar(self.period_x0), period=scalar(self.period),
                         runaway_step=scalar(self.runaway_step)),
+            layout=fill(GridLayout(), origin=T.vec2(*self.grid_origin), inv_cell=scalar(1.0 / self.cell_size),
+                        nx=self.nx, ny=self.ny, cell_base=0, inflate=scalar(self.inflate),
+                        half_skin=scalar(0.5 * self.skin), period=scalar(self.period)),
         )
-        # the node frames at the initial poses, by the kernel a step uses (bit for bit the same)
-        self._put("node_offset0", np.zeros((self.n_nodes, 2)))
-        self._put("node_normal0", np.zeros((self.n_nodes, 2)))
-        node_frames(self, self.body_q0, fill(S.NodeFrames(), offset=self.node_offset0, normal=self.node_normal0))
+
+    def _make_data(self) -> None:
+        """``data``: the structs the kernels take (the per-world ones as arrays, one element per
+        world)."""
+        S = structs_for(self.precision)
+        Grid, GridLayout = grid_struct(self.precision)
+        ws = self.world_structs
+        dev = self.device
+        self.grid_layout = wp.array([w["layout"] for w in ws], dtype=GridLayout, device=dev)
+        self.data = SimpleNamespace(
+            contour=fill(S.Contour(), node_body=self.node_body, node_prev=self.node_prev, node_next=self.node_next,
+                         node_local=self.node_local, node_normal_local=self.node_normal_local,
+                         seg_active=self.seg_active, seg_length=self.seg_length),
+            bodies=fill(S.Bodies(), inv_mass=self.body_inv_mass, inv_inertia=self.body_inv_inertia,
+                        kinematic=self.body_kinematic, radius=self.body_radius, world=self.body_world),
+            detections=wp.array([w["detection"] for w in ws], dtype=detection_struct(self.precision), device=dev),
+            laws=wp.array([w["law"] for w in ws], dtype=law_struct(self.precision), device=dev),
+            motions=wp.array([w["motion"] for w in ws], dtype=control_structs(self.precision)[1], device=dev),
+        )
 
     def _put(self, name: str, values) -> None:
         """Upload host values as the declared device field ``name``."""
@@ -655,7 +686,7 @@ class Model:
         if length == "n_cell_items":
             return self.n_cells * self.cell_capacity  # (decided by the detection at finalize)
         return dict(n_bodies=self.n_bodies, n_nodes=self.n_nodes, n_slots=self.n_slots, n_cells=self.n_cells,
-                    status_size=STATUS_SIZE, one=1)[length]
+                    status_size=STATUS_SIZE, one=1, n_worlds=self.n_worlds)[length]
 
     def table(self, name: str) -> np.ndarray:
         return getattr(self, name + "_np")

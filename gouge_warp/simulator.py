@@ -24,7 +24,9 @@ GRAPH_STEPS = 16  # steps per captured CUDA graph
 class Simulator:
     """Steps a Model's State under a Control.
 
-    dt: time step in s; None means ``dt_safety * model.dt_critical``.
+    dt: time step in s; None means ``dt_safety * model.dt_critical``. A batched model
+    (Model.batch) steps each world with its own time step: dt is then one value per world (or
+    None: each world's dt_safety times its own critical step), and ``self.dt`` that tuple.
     dt_safety: fraction of the critical step estimate, in (0, 1]; larger values are refused.
     check_interval: steps between host reads of the status word (overflows, blow-ups).
     use_graph: capture the step in a CUDA graph on CUDA devices (ignored on the CPU).
@@ -38,17 +40,36 @@ class Simulator:
             raise ValueError(f"check_interval must be an integer >= 1, got {check_interval!r}")
         self.model = model
         self.dt_safety = float(dt_safety)
-        if dt is None:
-            dt = self.dt_safety * model.dt_critical
-        self.dt = self.validate_dt(dt)
+        if getattr(model, "n_worlds", 1) > 1:
+            if dt is None:
+                dt = [self.dt_safety * c for c in model.world_dt_critical]
+            if len(dt) != model.n_worlds:
+                raise ValueError(f"dt must give one time step per world ({model.n_worlds}), got {len(dt)}")
+            self.dt = tuple(self.validate_dt(d, w) for w, d in enumerate(dt))
+        else:
+            if dt is None:
+                dt = self.dt_safety * model.dt_critical
+            self.dt = self.validate_dt(dt)
         self.check_interval = int(check_interval)
         self.use_graph = use_graph and model.device.startswith("cuda")
         self._cache: dict = {}
 
-    def validate_dt(self, dt: float) -> float:
+    def validate_dt(self, dt, world: int | None = None):
+        """dt checked against the critical step (a batched model: a tuple, one per world, or
+        ``world``'s own)."""
         m = self.model
+        if getattr(m, "n_worlds", 1) > 1 and world is None:
+            if not (isinstance(dt, (tuple, list)) and len(dt) == m.n_worlds):
+                raise ValueError(f"dt of a batched model must give one time step per world ({m.n_worlds}), got {dt!r}")
+            return tuple(self.validate_dt(d, w) for w, d in enumerate(dt))
         if not (isinstance(dt, (int, float, np.floating)) and math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a positive time step in s, got {dt!r}")
+        if world is not None and m.n_worlds > 1:
+            crit = m.world_dt_critical[world]
+            if dt > crit:
+                raise ValueError(f"dt = {dt:.3e} s of world {world} exceeds its critical time step estimate "
+                                 f"{crit:.3e} s; use dt <= {crit:.3e} s or dt_safety <= 1")
+            return float(dt)
         if dt > m.dt_critical:
             raise ValueError(
                 f"dt = {dt:.3e} s exceeds the critical time step estimate {m.dt_critical:.3e} s "
@@ -57,10 +78,21 @@ class Simulator:
         return float(dt)
 
     # -- the step ---------------------------------------------------------------------------
-    def _launch_step(self, state, control, dt: float, record: bool = False) -> list:
+    def _dt_array(self, dt):
+        """The device array of each world's time step (kernels index it by world); one per dt,
+        kept so that recorded and captured launches stay valid."""
+        key = ("dt", dt)
+        if key not in self._cache:
+            m = self.model
+            values = list(dt) if isinstance(dt, tuple) else [dt]
+            self._cache[key] = wp.array(values, dtype=m.types.scalar, device=m.device)
+        return self._cache[key]
+
+    def _launch_step(self, state, control, dt, record: bool = False) -> list:
         """Every launch of one step, in order (each stage module owns its launches); recorded
         commands when ``record``."""
         m = self.model
+        dt = self._dt_array(dt)
         return (broadphase.launch(m, state, record) + narrowphase.launch(m, state, record)
                 + contact_law.launch(m, state, dt, record) + integrate.launch(m, state, control, dt, record))
 

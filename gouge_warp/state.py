@@ -37,7 +37,7 @@ FIELDS = (
     Field("body_f", "vec3", "n_bodies", "N/m, N/m, N", "force and torque accumulated in this step"),
     Field("body_f_last", "vec3", "n_bodies", "N/m, N/m, N", "last step's resultant (wall reactions)"),
     Field("body_f_sum", "vec3", "n_bodies", "N/m, N/m, N", "sum of the step resultants since reset_mean_force"),
-    Field("f_sum_start", "int32", "one", "1", "the step of the last reset_mean_force"),
+    Field("f_sum_start", "int32", "n_worlds", "1", "the step of each world's last reset_mean_force"),
     Field("wall_v_ref", "vec3", "n_bodies", "m/s", "a servo wall's slow mean velocity (its damper's reference)"),
     Field("node_offset", "vec2", "n_nodes", "m", "node position relative to its centroid, world axes",
           init="model:node_offset0"),
@@ -49,9 +49,10 @@ FIELDS = (
     Field("event_step", "int32", "n_bond_rows", "1", "breakage log: the step"),
     Field("event_mode", "int32", "n_bond_rows", "1", "breakage log: the BreakMode"),
     Field("step_index", "int32", "one", "1", "steps taken"),
-    Field("sim_time", "scalar", "one", "s", "simulated time"),
+    Field("sim_time", "scalar", "n_worlds", "s", "simulated time of each world (its own time step)"),
     Field("status", "int32", "status_size", "1", "the status word (kernels/types.py StatusEntry)"),
-    Field("min_gap", "scalar", "one", "m", "smallest gap of an active contact so far", init=float("inf")),
+    Field("min_gap", "scalar", "n_worlds", "m", "smallest gap of an active contact so far, per world",
+          init=float("inf")),
 )
 
 # the checkpoint datasets of a State: its own fields and its Contacts' (one flat namespace);

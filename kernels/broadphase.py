@@ -30,79 +30,93 @@ def grid_struct(precision: str):
     scalar, vec2, vec3 = T.scalar, T.vec2, T.vec3
 
     @wp.struct
-    class Grid:
+    class GridLayout:
+        """One world's grid layout (model constants): its cells are [cell_base, cell_base + nx ny)."""
+
         origin: vec2  # lower-left corner of cell (0, 0), m
         inv_cell: scalar  # 1 / cell size, 1/m
         nx: int  # columns (periodic models: the period's)
         ny: int  # rows
-        n_cells: int
-        capacity: int  # segments a cell can list
+        cell_base: int  # the world's first cell in the shared cell arrays
         inflate: scalar  # detection reach of a segment's box: detection or overlap limit, plus skin, m
         half_skin: scalar  # a body that moved more than this since the last build triggers a rebuild, m
         period: scalar  # period along x, m (periodic models)
+
+    @wp.struct
+    class Grid:
+        layout: wp.array(dtype=GridLayout)  # per world (one element for a single scene)
+        n_cells: int  # cells of all worlds
+        capacity: int  # segments a cell can list
+        cell_world: wp.array(dtype=wp.int32)  # the world of each cell
         cell_count: wp.array(dtype=wp.int32)  # segments listed per cell (keeps counting past capacity)
         cell_items: wp.array(dtype=wp.int32)  # the segments of cell c: [c * capacity, c * capacity + count)
         build_q: wp.array(dtype=vec3)  # body poses at the last build
-        rebuild_flag: wp.array(dtype=wp.int32)  # 1: rebuild in this step
+        rebuild_flag: wp.array(dtype=wp.int32)  # per world, 1: rebuild that world's cells in this step
+        rebuild_count: wp.array(dtype=wp.int32)  # per world, its rebuilds (status[REBUILDS] counts steps with any)
 
-    return Grid
+    return Grid, GridLayout
 
 
 @functools.cache
 def build(precision: str, periodic: bool):
     T = types_for(precision)
     S = structs_for(precision)
-    Grid = grid_struct(precision)
+    Grid, _ = grid_struct(precision)
     scalar, vec2 = T.scalar, T.vec2
 
     @wp.kernel(module="unique")
     def grid_check(bodies: S.Bodies, body_q: wp.array(dtype=T.vec3), grid: Grid):
         """Raise the rebuild flag when a body has moved more than half the skin since the build."""
         b = wp.tid()
+        w = bodies.world[b]
+        layout = grid.layout[w]
         q = body_q[b]
         q0 = grid.build_q[b]
         dx = q[0] - q0[0]
         if wp.static(periodic):
-            dx = dx - grid.period * wp.round(dx / grid.period)
+            dx = dx - layout.period * wp.round(dx / layout.period)
         dy = q[1] - q0[1]
         disp = wp.sqrt(dx * dx + dy * dy) + bodies.radius[b] * wp.abs(q[2] - q0[2])
-        if disp > grid.half_skin:
-            grid.rebuild_flag[0] = 1
+        if disp > layout.half_skin:
+            grid.rebuild_flag[w] = 1
 
     @wp.kernel(module="unique")
-    def grid_clear(n_bodies: int, body_q: wp.array(dtype=T.vec3), grid: Grid):
-        """On a rebuild: empty every cell and remember the poses of this build."""
+    def grid_clear(bodies: S.Bodies, n_bodies: int, body_q: wp.array(dtype=T.vec3), grid: Grid):
+        """On a rebuild of a world: empty its cells and remember its poses of this build."""
         i = wp.tid()
-        if grid.rebuild_flag[0] == 0:
-            return
         if i < grid.n_cells:
-            grid.cell_count[i] = 0
+            if grid.rebuild_flag[grid.cell_world[i]] != 0:
+                grid.cell_count[i] = 0
         if i < n_bodies:
-            grid.build_q[i] = body_q[i]
+            if grid.rebuild_flag[bodies.world[i]] != 0:
+                grid.build_q[i] = body_q[i]
 
     @wp.kernel(module="unique")
-    def grid_bin(contour: S.Contour, body_q: wp.array(dtype=T.vec3), frames: S.NodeFrames, grid: Grid,
-                 status: wp.array(dtype=wp.int32)):
-        """On a rebuild: list segment seg in every cell its inflated bounding box covers."""
+    def grid_bin(contour: S.Contour, bodies: S.Bodies, body_q: wp.array(dtype=T.vec3), frames: S.NodeFrames,
+                 grid: Grid, status: wp.array(dtype=wp.int32)):
+        """On a rebuild of its world: list segment seg in every cell its inflated bounding box
+        covers (the world's own cells: worlds never share one)."""
         seg = wp.tid()
-        if grid.rebuild_flag[0] == 0:
+        b = contour.node_body[seg]
+        w = bodies.world[b]
+        if grid.rebuild_flag[w] == 0:
             return
         if contour.seg_active[seg] == 0:
             return
-        b = contour.node_body[seg]
+        layout = grid.layout[w]
         q = body_q[b]
         centroid = vec2(q[0], q[1])
         p0 = centroid + frames.offset[seg]
         p1 = centroid + frames.offset[contour.node_next[seg]]
-        inflate = grid.inflate
-        lo = wp.min(p0, p1) - vec2(inflate, inflate) - grid.origin
-        hi = wp.max(p0, p1) + vec2(inflate, inflate) - grid.origin
-        inv_cell = grid.inv_cell
-        nx = grid.nx
+        inflate = layout.inflate
+        lo = wp.min(p0, p1) - vec2(inflate, inflate) - layout.origin
+        hi = wp.max(p0, p1) + vec2(inflate, inflate) - layout.origin
+        inv_cell = layout.inv_cell
+        nx = layout.nx
         ix0 = int(wp.floor(lo[0] * inv_cell))
         ix1 = int(wp.floor(hi[0] * inv_cell))
-        iy0 = clamp_cell(int(wp.floor(lo[1] * inv_cell)), grid.ny)
-        iy1 = clamp_cell(int(wp.floor(hi[1] * inv_cell)), grid.ny)
+        iy0 = clamp_cell(int(wp.floor(lo[1] * inv_cell)), layout.ny)
+        iy1 = clamp_cell(int(wp.floor(hi[1] * inv_cell)), layout.ny)
         if wp.static(periodic):
             # a box wider than the period wraps onto every column once
             if ix1 - ix0 >= nx:
@@ -117,7 +131,7 @@ def build(precision: str, periodic: bool):
             if wp.static(periodic):
                 cx = wrap_cell(ix, nx)
             for iy in range(iy0, iy1 + 1):
-                cell = iy * nx + cx
+                cell = layout.cell_base + iy * nx + cx
                 k = wp.atomic_add(grid.cell_count, cell, 1)
                 if k < capacity:
                     grid.cell_items[cell * capacity + k] = seg
@@ -139,8 +153,8 @@ def launch(model, state, record: bool = False) -> list:
     body_q = state.body_q
     args = [
         (check, model.n_bodies, [d.bodies, body_q, grid]),
-        (clear, max(model.n_cells, model.n_bodies), [model.n_bodies, body_q, grid]),
-        (binning, model.n_nodes, [d.contour, body_q, state.frames_data(), grid, state.status]),
+        (clear, max(model.n_cells, model.n_bodies), [d.bodies, model.n_bodies, body_q, grid]),
+        (binning, model.n_nodes, [d.contour, d.bodies, body_q, state.frames_data(), grid, state.status]),
     ]
     cmds = [wp.launch(k, dim=n, inputs=i, device=model.device, record_cmd=record) for k, n, i in args]
     return cmds if record else []

@@ -214,8 +214,8 @@ def build(precision: str, bonded: bool):
         contour: S.Contour,
         bodies: S.Bodies,
         bonds: S.Bonds,
-        law: LawConstants,
-        dt: scalar,
+        laws: wp.array(dtype=LawConstants),
+        dts: wp.array(dtype=scalar),
         body: S.BodyState,
         frames: S.NodeFrames,
         cand: Candidates,
@@ -254,8 +254,11 @@ def build(precision: str, bonded: bool):
         bonds_wedge = bonds.wedge
         bonds_intact = bonds.intact
         bodies_inv_mass = bodies.inv_mass
-        slots = law.slots
         a = contour.node_body[i]
+        w = bodies.world[a]  # the node's world: its constants and its time step
+        law = laws[w]
+        dt = dts[w]
+        slots = law.slots
         ip = contour.node_prev[i]
         inx = contour.node_next[i]
         len_prev = seg_length[ip]
@@ -361,7 +364,7 @@ def build(precision: str, bonded: bool):
             if active != 0:
                 fn, ft = damped_forces(sigma_n, sigma_t, lc, vn, vt, m_eff, k_norm, sliding, 1 - intact,
                                        fw_pn + fw_qn, law)
-                wp.atomic_min(info.min_gap, 0, gap)
+                wp.atomic_min(info.min_gap, w, gap)
                 if gap < -law.overlap_limit:
                     # far beyond what the law allows: the next steps may tunnel through
                     flag = int(Status.DEEP_PENETRATION)
@@ -386,11 +389,12 @@ def build(precision: str, bonded: bool):
     return contact_law
 
 
-def launch(model, state, dt: float, record: bool = False) -> list:
-    """Evaluate the law on every node's candidates and add the pair forces (one launch)."""
+def launch(model, state, dt, record: bool = False) -> list:
+    """Evaluate the law on every node's candidates and add the pair forces (one launch); dt:
+    the time step of each world, s (a device array)."""
     kern = build(model.precision, model.bonded)
     c = state.contacts
-    inputs = [model.data.contour, model.data.bodies, state.bonds_data(), model.data.law, model.types.scalar(dt),
+    inputs = [model.data.contour, model.data.bodies, state.bonds_data(), model.data.laws, dt,
               state.body_data(), state.frames_data(), c.candidates_data(), c.slots_data(), state.log_data(),
               state.info_data()]
     cmd = wp.launch(kern, dim=model.n_nodes, inputs=inputs, device=model.device, record_cmd=record)

@@ -53,6 +53,7 @@ def structs_for(precision: str) -> SimpleNamespace:
         inv_inertia: wp.array(dtype=scalar)  # 1/(kg m), 0 for walls
         kinematic: wp.array(dtype=wp.int32)  # 1 for walls
         radius: wp.array(dtype=scalar)  # largest centroid-to-node distance, m
+        world: wp.array(dtype=wp.int32)  # the world of each body (0 in a single scene; see Model.batch)
 
     @wp.struct
     class BodyState:
@@ -100,9 +101,9 @@ def structs_for(precision: str) -> SimpleNamespace:
     @wp.struct
     class StepInfo:
         step_index: wp.array(dtype=wp.int32)  # steps taken (one element)
-        sim_time: wp.array(dtype=scalar)  # simulated time, s (one element)
+        sim_time: wp.array(dtype=scalar)  # simulated time of each world, s
         status: wp.array(dtype=wp.int32)  # the status word (see types.StatusEntry)
-        min_gap: wp.array(dtype=scalar)  # smallest gap of an active contact so far, m
+        min_gap: wp.array(dtype=scalar)  # smallest gap of an active contact so far in each world, m
 
     return SimpleNamespace(Contour=Contour, Bodies=Bodies, BodyState=BodyState, NodeFrames=NodeFrames, Slots=Slots,
                            Bonds=Bonds, EventLog=EventLog, StepInfo=StepInfo)

@@ -60,7 +60,7 @@ def control_structs(precision: str):
 def build(precision: str, periodic: bool):
     T = types_for(precision)
     S = structs_for(precision)
-    Grid = grid_struct(precision)
+    Grid, _ = grid_struct(precision)
     WallDrive, Motion = control_structs(precision)
     scalar, vec2, vec3 = T.scalar, T.vec2, T.vec3
 
@@ -122,9 +122,12 @@ def build(precision: str, periodic: bool):
                 info.status[StatusEntry.BAD_STEP] = info.step_index[0]
 
     @wp.kernel(module="unique")
-    def integrate(bodies: S.Bodies, motion: Motion, dt: scalar, drive: WallDrive, body: S.BodyState,
-                  info: S.StepInfo):
+    def integrate(bodies: S.Bodies, motions: wp.array(dtype=Motion), dts: wp.array(dtype=scalar), drive: WallDrive,
+                  body: S.BodyState, info: S.StepInfo):
         b = wp.tid()
+        w = bodies.world[b]
+        motion = motions[w]
+        dt = dts[w]
         f = body.f[b]
         body.f_last[b] = f
         body.f_sum[b] = body.f_sum[b] + f  # a record's mean force (State.mean_force)
@@ -162,25 +165,30 @@ def build(precision: str, periodic: bool):
         frames.normal[i] = vec2(c * nl[0] - s * nl[1], s * nl[0] + c * nl[1])
 
     @wp.kernel(module="unique")
-    def finish_step(dt: scalar, grid: Grid, info: S.StepInfo):
-        """The step's housekeeping, one thread: count a grid rebuild, lower the flag, advance
-        the step counter and the clock."""
-        if grid.rebuild_flag[0] != 0:
-            info.status[StatusEntry.REBUILDS] = info.status[StatusEntry.REBUILDS] + 1
-        grid.rebuild_flag[0] = 0
+    def finish_step(dts: wp.array(dtype=scalar), grid: Grid, info: S.StepInfo):
+        """The step's housekeeping, one thread: count a step with a grid rebuild (of any
+        world), lower the flags, advance the step counter and each world's clock."""
+        rebuilt = int(0)
+        for w in range(dts.shape[0]):
+            if grid.rebuild_flag[w] != 0:
+                rebuilt = 1
+                grid.rebuild_count[w] = grid.rebuild_count[w] + 1
+            grid.rebuild_flag[w] = 0
+            info.sim_time[w] = info.sim_time[w] + dts[w]
+        info.status[StatusEntry.REBUILDS] = info.status[StatusEntry.REBUILDS] + rebuilt
         info.step_index[0] = info.step_index[0] + 1
-        info.sim_time[0] = info.sim_time[0] + dt
 
     return integrate, update_node_frames, finish_step
 
 
-def launch(model, state, control, dt: float, record: bool = False) -> list:
-    """Integrate the bodies, move the node frames and finish the step (three launches)."""
+def launch(model, state, control, dt, record: bool = False) -> list:
+    """Integrate the bodies, move the node frames and finish the step (three launches); dt: the
+    time step of each world, s (a device array)."""
     integ, frames_kernel, finish = build(model.precision, model.periodic)
-    s_dt = model.types.scalar(dt)
+    s_dt = dt
     frames = state.frames_data()
     args = [
-        (integ, model.n_bodies, [model.data.bodies, model.data.motion, s_dt, control.drive_data(), state.body_data(),
+        (integ, model.n_bodies, [model.data.bodies, model.data.motions, s_dt, control.drive_data(), state.body_data(),
                                  state.info_data()]),
         (frames_kernel, model.n_nodes, [model.data.contour, state.body_q, frames]),
         (finish, 1, [s_dt, state.contacts.grid_data(), state.info_data()]),

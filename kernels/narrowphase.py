@@ -72,21 +72,21 @@ def detection_struct(precision: str):
 def build(precision: str, periodic: bool):
     T = types_for(precision)
     S = structs_for(precision)
-    Grid = grid_struct(precision)
+    Grid, GridLayout = grid_struct(precision)
     Candidates = candidates_struct(precision)
     Detection = detection_struct(precision)
     scalar, vec2, vec3 = T.scalar, T.vec2, T.vec3
 
     @wp.func
-    def cell_of(p: vec2, grid: Grid):
-        """The grid cell of a point (relative to the grid's origin)."""
-        ix = int(wp.floor(p[0] * grid.inv_cell))
+    def cell_of(p: vec2, layout: GridLayout):
+        """The grid cell of a point (relative to its world's grid origin)."""
+        ix = int(wp.floor(p[0] * layout.inv_cell))
         if wp.static(periodic):
-            ix = wrap_cell(ix, grid.nx)
+            ix = wrap_cell(ix, layout.nx)
         else:
-            ix = clamp_cell(ix, grid.nx)
-        iy = clamp_cell(int(wp.floor(p[1] * grid.inv_cell)), grid.ny)
-        return iy * grid.nx + ix
+            ix = clamp_cell(ix, layout.nx)
+        iy = clamp_cell(int(wp.floor(p[1] * layout.inv_cell)), layout.ny)
+        return layout.cell_base + iy * layout.nx + ix
 
     # (The helpers called per cell item take arrays, not structs: a wp.func receives its
     # arguments by value, and struct copies per candidate segment slowed the CPU path.)
@@ -198,7 +198,7 @@ def build(precision: str, periodic: bool):
         bodies: S.Bodies,
         bonds: S.Bonds,
         grid: Grid,
-        det: Detection,
+        detections: wp.array(dtype=Detection),
         body_q: wp.array(dtype=vec3),
         frames: S.NodeFrames,
         history: S.Slots,
@@ -207,17 +207,20 @@ def build(precision: str, periodic: bool):
         info: S.StepInfo,
     ):
         i = wp.tid()
+        a = contour.node_body[i]
+        w = bodies.world[a]  # the node's world: its cells list only that world's segments
+        det = detections[w]
         slots = det.slots
         base = i * slots
         for k in range(slots):
             cand.partner[base + k] = -1
-        a = contour.node_body[i]
         kin_a = bodies.kinematic[a]
         qa = body_q[a]
         ca = vec2(qa[0], qa[1])
         arm_a = frames.offset[i]
         nv = frames.normal[i]
-        cell = cell_of(ca + arm_a - grid.origin, grid)
+        layout = grid.layout[w]
+        cell = cell_of(ca + arm_a - layout.origin, layout)
         capacity = grid.capacity
         n_items = wp.min(grid.cell_count[cell], capacity)
         n_found = int(0)
@@ -317,7 +320,7 @@ def launch(model, state, record: bool = False) -> list:
     """Find this step's contact candidates of every node (one launch, one thread per node)."""
     kern = build(model.precision, model.periodic)
     c = state.contacts
-    inputs = [model.data.contour, model.data.bodies, state.bonds_data(), c.grid_data(), model.data.detection,
+    inputs = [model.data.contour, model.data.bodies, state.bonds_data(), c.grid_data(), model.data.detections,
               state.body_q, state.frames_data(), c.slots_data(), c.candidates_data(), state.log_data(),
               state.info_data()]
     cmd = wp.launch(kern, dim=model.n_nodes, inputs=inputs, device=model.device, record_cmd=record)

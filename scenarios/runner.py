@@ -196,58 +196,89 @@ class Runner:
         return row
 
     def _loop(self) -> dict:
-        from gouge_warp.io.progress import Progress
-
-        scene, folder = self.scene, self.folder
-        units = scene.series_units()
-        first = self.steps == 0
-        every = int(scene.config["snapshot_every"])
-        limit = scene.config["max_wall_time_s"]
-        max_steps = scene.config.get("max_steps")
+        """The chunks of the run to its end (or a stop): the scene's Simulator steps each one."""
+        scene = self.scene
         try:
-            bar = Progress(phase=scene.name, disable=None if self.progress is None else not self.progress)
-            if first and every:
-                self._snapshot()
-            while not scene.done():
-                phase = scene.current_phase()
-                if phase is not None and phase.before_chunk is not None:
-                    phase.before_chunk(scene)
-                n = scene.steps_per_record
+            self._begin()
+            while True:
+                n = self._next_chunk()
+                if n is None:
+                    return self._end()
                 scene.sim.run(scene.state, scene.control, n)
-                self.steps += n
-                scene.steps = self.steps
-                first = False
-                row = self._record()
-                folder.series.append(row)
-                self.records += 1
-                folder.run_file.append_series({k: (float(v), units[k]) for k, v in row.items()},
-                                              step=scene.state.step, time=scene.state.time)
-                if every and self.records % every == 0:
-                    self._snapshot()
-                if self.checkpoints.due(scene.state.step):
-                    self._checkpoint()
-                if limit is not None and time.perf_counter() - self._t_start >= limit and not scene.done():
-                    bar.close()
-                    return self._stop(f"the wall-time limit (max_wall_time_s = {limit:g} s)")
-                if max_steps is not None and self.steps >= max_steps and not scene.done():
-                    bar.close()
-                    return self._stop(f"the step limit (max_steps = {max_steps})")
-                fraction = scene.progress_fraction()
-                if fraction > 0:  # the ETA comes from the scene's own measure of progress
-                    bar.set_total(int(self.steps / fraction))
-                bar.update(n, info=scene.progress_text())
-            bar.close()
-            if every:
-                self._snapshot()
-            return self._finish()
+                result = self._after_chunk(n)
+                if result is not None:
+                    return result
         except BaseException:
-            scene.log.exception("run failed at step %d", self.steps)
-            folder.close(quiet=True)
-            if first:
-                folder.remove_own_files()
+            self._failed()
             raise
         finally:
-            folder.close_log()
+            self.folder.close_log()
+
+    # The loop's pieces, in the order _loop calls them. A batched cohort (scenarios/batch_run.py)
+    # calls the same pieces for every world, stepping all worlds' chunks in shared launches.
+    def _begin(self) -> None:
+        from gouge_warp.io.progress import Progress
+
+        scene = self.scene
+        self._units = scene.series_units()
+        self._first = self.steps == 0
+        self._every = int(scene.config["snapshot_every"])
+        self._limit = scene.config["max_wall_time_s"]
+        self._max_steps = scene.config.get("max_steps")
+        self._bar = Progress(phase=scene.name, disable=None if self.progress is None else not self.progress)
+        if self._first and self._every:
+            self._snapshot()
+
+    def _next_chunk(self) -> int | None:
+        """The steps of the next chunk (the phase's before_chunk done), None when the scene is done."""
+        scene = self.scene
+        if scene.done():
+            return None
+        phase = scene.current_phase()
+        if phase is not None and phase.before_chunk is not None:
+            phase.before_chunk(scene)
+        return scene.steps_per_record
+
+    def _after_chunk(self, n: int) -> dict | None:
+        """After a chunk of n steps: the record, snapshot, checkpoint and the stops (their result)."""
+        scene, folder = self.scene, self.folder
+        self.steps += n
+        scene.steps = self.steps
+        self._first = False
+        row = self._record()
+        folder.series.append(row)
+        self.records += 1
+        folder.run_file.append_series({k: (float(v), self._units[k]) for k, v in row.items()},
+                                      step=scene.state.step, time=scene.state.time)
+        if self._every and self.records % self._every == 0:
+            self._snapshot()
+        if self.checkpoints.due(scene.state.step):
+            self._checkpoint()
+        limit, max_steps = self._limit, self._max_steps
+        if limit is not None and time.perf_counter() - self._t_start >= limit and not scene.done():
+            self._bar.close()
+            return self._stop(f"the wall-time limit (max_wall_time_s = {limit:g} s)")
+        if max_steps is not None and self.steps >= max_steps and not scene.done():
+            self._bar.close()
+            return self._stop(f"the step limit (max_steps = {max_steps})")
+        fraction = scene.progress_fraction()
+        if fraction > 0:  # the ETA comes from the scene's own measure of progress
+            self._bar.set_total(int(self.steps / fraction))
+        self._bar.update(n, info=scene.progress_text())
+        return None
+
+    def _end(self) -> dict:
+        self._bar.close()
+        if self._every:
+            self._snapshot()
+        return self._finish()
+
+    def _failed(self) -> None:
+        scene, folder = self.scene, self.folder
+        scene.log.exception("run failed at step %d", self.steps)
+        folder.close(quiet=True)
+        if getattr(self, "_first", True):
+            folder.remove_own_files()
 
     def _finish(self) -> dict:
         scene, folder = self.scene, self.folder

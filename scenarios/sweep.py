@@ -96,13 +96,11 @@ def _finished(run_dir: Path, key: str) -> bool:
     return json.loads(marker.read_text()).get("key") == key
 
 
-def run_case(scene: str, config: dict, run_dir: str, quiet: bool = True) -> dict:
-    """Run one case into ``run_dir`` (here or in a Dask worker); returns {status, error}.
-
-    On a worker of a GPU cluster the case runs on that worker's GPU (``cuda:<worker name>``)."""
+def _resolved(scene: str, config: dict):
+    """The scene class and the resolved configuration of a case (on a worker of a GPU cluster
+    the case runs on that worker's GPU, ``cuda:<worker GPU>``)."""
     from gouge_warp.config import resolve
     from gouge_warp.scenarios import scene_class
-    from gouge_warp.scenarios.runner import run_scene
 
     cls = scene_class(scene)
     config = dict(config)
@@ -110,15 +108,64 @@ def run_case(scene: str, config: dict, run_dir: str, quiet: bool = True) -> dict
         config["device"] = f"cuda:{os.environ['GOUGE_WARP_WORKER_GPU']}"
     cfg = resolve(cls.params(), {k: v for k, v in config.items() if k != "preset"}, None, None)
     cfg["preset"] = config.get("preset")
-    path = Path(run_dir)
+    return cls, cfg
+
+
+def _fresh(path: Path) -> None:
     if path.exists():  # a case that failed or was cut off before, or another configuration: run it whole
         shutil.rmtree(path)
+
+
+def _mark_done(path: Path, config: dict) -> dict:
+    (path / "case.json").write_text(json.dumps({"key": case_key(dict(config))}) + "\n")
+    return {"status": "ok", "error": ""}
+
+
+def _failure(exc: BaseException) -> dict:
+    return {"status": "failed", "error": f"{type(exc).__name__}: {exc}"[:500]}
+
+
+def run_case(scene: str, config: dict, run_dir: str, quiet: bool = True) -> dict:
+    """Run one case into ``run_dir`` (here or in a Dask worker); returns {status, error}."""
+    from gouge_warp.scenarios.runner import run_scene
+
+    cls, cfg = _resolved(scene, config)
+    path = Path(run_dir)
+    _fresh(path)
     try:
         run_scene(cls(cfg), path, progress=False if quiet else None)
     except Exception as exc:  # noqa: BLE001 - one case's failure must not lose the others
-        return {"status": "failed", "error": f"{type(exc).__name__}: {exc}"[:500]}
-    (path / "case.json").write_text(json.dumps({"key": case_key(dict(config))}) + "\n")
-    return {"status": "ok", "error": ""}
+        return _failure(exc)
+    return _mark_done(path, config)
+
+
+def run_case_batch(scene: str, configs: list[dict], run_dirs: list[str], quiet: bool = True) -> list[dict]:
+    """Run several cases of one scene as the worlds of one batch (scenarios/batch_run.py), each
+    into its own folder; returns each case's {status, error}. A case that cannot be built fails
+    alone; the others still run batched."""
+    from gouge_warp.scenarios.batch_run import run_batched
+
+    results: list = [None] * len(configs)
+    scenes, folders, index = [], [], []
+    for k, (config, run_dir) in enumerate(zip(configs, run_dirs)):
+        try:
+            cls, cfg = _resolved(scene, config)
+            scenes.append(cls(cfg))
+        except Exception as exc:  # noqa: BLE001
+            results[k] = _failure(exc)
+            continue
+        path = Path(run_dir)
+        _fresh(path)
+        folders.append(path)
+        index.append(k)
+    if scenes:
+        try:
+            outcome = run_batched(scenes, folders, progress=False if quiet else None)
+        except Exception as exc:  # noqa: BLE001 - the batch could not be built: every member failed
+            outcome = [exc] * len(scenes)
+        for k, path, r in zip(index, folders, outcome):
+            results[k] = _failure(r) if isinstance(r, BaseException) else _mark_done(path, configs[k])
+    return results
 
 
 def _pin_worker_gpu(dask_worker) -> None:  # runs once on each worker of a local GPU cluster
@@ -142,34 +189,65 @@ def _local_cluster(n_workers: int, gpus: bool):
     return cluster, client
 
 
+def _groups(n_jobs: int, batch: int) -> list[list[int]]:
+    """The jobs' indices in groups of at most ``batch`` (each group one batched world set)."""
+    return [list(range(i, min(i + batch, n_jobs))) for i in range(0, n_jobs, batch)]
+
+
+def _batch_size(batch: int | None, n_jobs: int, n_workers: int, device: str) -> int:
+    """Worlds per batch: as asked, else one case per job on the CPU (a CPU core steps one world as
+    fast as a batch of it) and, on a GPU, the cases shared evenly over the workers."""
+    if batch is not None:
+        if not (isinstance(batch, int) and batch >= 1):
+            raise ValueError(f"batch must be an integer >= 1 (worlds per batched set), got {batch!r}")
+        return batch
+    if device.startswith("cuda"):
+        return max(1, -(-n_jobs // max(1, n_workers)))
+    return 1
+
+
+def _run_group(jobs: list[tuple[str, dict, str]], quiet: bool = True) -> list[dict]:
+    """One task of a sweep: a single case, or several batched."""
+    if len(jobs) == 1:
+        return [run_case(*jobs[0], quiet=quiet)]
+    return run_case_batch(jobs[0][0], [j[1] for j in jobs], [j[2] for j in jobs], quiet=quiet)
+
+
 def _execute(jobs: list[tuple[str, dict, str]], workers: int | None, scheduler: str | None, device: str,
-             quiet: bool) -> list[dict]:
+             quiet: bool, batch: int | None = None) -> list[dict]:
     """Run the jobs (scene, resolved config, folder) and return their results in order."""
     if not jobs:
         return []
+    gpus = device.startswith("cuda")
+    if workers is None and scheduler is None:
+        import warp as wp
+
+        workers = max(1, wp.get_cuda_device_count()) if gpus else (os.cpu_count() or 1)
+    n_workers = 1 if workers in (None, 0) else workers
+    groups = _groups(len(jobs), _batch_size(batch, len(jobs), n_workers, device))
     if workers == 0 and scheduler is None:
-        return [run_case(*job, quiet=quiet) for job in jobs]
+        out: list[dict] = []
+        for g in groups:
+            out += _run_group([jobs[i] for i in g], quiet=quiet)
+        return out
     cluster = None
     if scheduler is not None:
         from dask.distributed import Client
 
         client = Client(scheduler)
     else:
-        gpus = device.startswith("cuda")
-        if workers is None:
-            import warp as wp
-
-            workers = max(1, wp.get_cuda_device_count()) if gpus else (os.cpu_count() or 1)
-        cluster, client = _local_cluster(min(workers, len(jobs)), gpus)
+        cluster, client = _local_cluster(min(workers, len(groups)), gpus)
     try:
-        futures = [client.submit(run_case, *job, quiet=True, pure=False) for job in jobs]
-        results = []
-        for job, future in zip(jobs, futures):
+        futures = [client.submit(_run_group, [jobs[i] for i in g], quiet=True, pure=False) for g in groups]
+        results: list[dict] = []
+        for g, future in zip(groups, futures):
             try:
-                results.append(future.result())
+                got = future.result()
             except Exception as exc:  # noqa: BLE001 - a worker lost or a case that could not start
-                results.append({"status": "failed", "error": f"{type(exc).__name__}: {exc}"[:500]})
-            print(f"  {Path(job[2]).name}: {results[-1]['status']}", flush=True)
+                got = [_failure(exc)] * len(g)
+            for i, r in zip(g, got):
+                results.append(r)
+                print(f"  {Path(jobs[i][2]).name}: {r['status']}", flush=True)
         return results
     finally:
         client.close()
@@ -179,14 +257,16 @@ def _execute(jobs: list[tuple[str, dict, str]], workers: int | None, scheduler: 
 
 def run_sweep(path: Path, out: Path, device: str | None = None, quiet: bool = False,
               preset: str | None = None, workers: int | None = None, scheduler: str | None = None,
-              collect_only: bool = False) -> Path:
+              collect_only: bool = False, batch: int | None = None) -> Path:
     """Run every case of the study file ``path`` into ``out``; return the summary table's path.
 
     workers: local worker processes (None: one per GPU or CPU core; 0: run here, one after the
     other). scheduler: the address of an existing Dask cluster instead of a local one.
     collect_only: run nothing; the table and plots of the cases already finished (the others
-    are listed with status "not run"), e.g. of a sweep stopped part-way."""
-    return run_study(load_study(path), out, device, quiet, preset, workers, scheduler, collect_only)
+    are listed with status "not run"), e.g. of a sweep stopped part-way. batch: cases per batched
+    world set (scenarios/batch_run.py; None: one per job on the CPU, the cases shared evenly over
+    the workers on a GPU)."""
+    return run_study(load_study(path), out, device, quiet, preset, workers, scheduler, collect_only, batch)
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -213,7 +293,7 @@ def parse_seeds(text: str) -> list[int]:
 
 def run_cohort(scene: str, seeds: list[int], out: Path, base: dict, preset: str | None = None,
                device: str | None = None, quiet: bool = False, workers: int | None = None,
-               scheduler: str | None = None) -> Path:
+               scheduler: str | None = None, batch: int | None = None) -> Path:
     """``gouge-warp run SCENE --seeds 0..19``: one realisation (sample seed) per case, run as a
     sweep (the same folders, keys, resume and Dask cluster), then the cohort's statistics:
     cohort_stats.csv / .json with each summary value's mean, sample standard deviation,
@@ -223,7 +303,7 @@ def run_cohort(scene: str, seeds: list[int], out: Path, base: dict, preset: str 
         raise ValueError("give the cohort's seeds with --seeds, not --set seed=...")
     study = dict(scene=scene, title=f"{scene}: cohort of {len(seeds)} realisations", base=dict(base),
                  vary={"seed": list(seeds)}, plot={"x": "seed"})
-    table = run_study(study, out, device, quiet, preset, workers, scheduler)
+    table = run_study(study, out, device, quiet, preset, workers, scheduler, batch=batch)
     stats = write_cohort_stats(table, out)
     with open(table) as f:
         done = [out / r["case"] for r in csv.DictReader(f) if r["status"] == "ok"]
@@ -332,7 +412,7 @@ def write_cohort_stats(table: Path, out: Path) -> dict:
 
 def run_study(study: dict, out: Path, device: str | None = None, quiet: bool = False,
               preset: str | None = None, workers: int | None = None, scheduler: str | None = None,
-              collect_only: bool = False) -> Path:
+              collect_only: bool = False, batch: int | None = None) -> Path:
     """Run every case of a loaded study (see load_study) into ``out``; return the table's path."""
     from gouge_warp.device import resolve_device
     from gouge_warp.scenarios import scene_class
@@ -368,7 +448,7 @@ def run_study(study: dict, out: Path, device: str | None = None, quiet: bool = F
               flush=True)
     run_device = resolve_device(configs[0]["device"]) if configs else "cpu"
     results = dict(zip(todo, _execute([(study["scene"], dict(configs[i]), str(folders[i])) for i in todo],
-                                      workers, scheduler, run_device, quiet)))
+                                      workers, scheduler, run_device, quiet, batch)))
     rows = []
     failed = []
     for i, case in enumerate(all_cases):

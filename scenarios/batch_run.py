@@ -1,0 +1,159 @@
+"""A batched cohort: several scenes of one kind run as the worlds of one Model (gouge_warp/batch.py),
+each into its own run folder, exactly as if each had run alone.
+
+Each member keeps its own Runner (its folder, series, snapshots, checkpoints, summary and
+plots) and its own scene; only the stepping is shared. Every world steps with its own time
+step, so the members' record intervals differ in steps: the shared Simulator advances all worlds
+to the nearest record of any member, and the members whose record falls there take it (the
+Runner's own pieces: ``_next_chunk``, ``_after_chunk``, ``_end``). A member whose scene is done
+(or stopped at a limit) has its walls stopped and its servos released, and idles beside the
+others until the last one ends: what it does then is written nowhere.
+
+A member's checkpoints are those of its single run (its own numbering), so a member stopped at
+``max_wall_time_s`` continues alone with ``gouge-warp resume``. A numerical failure (a status
+flag: instability, overflow) stops the whole batch, naming the world; the members' folders keep
+their series so far, and a sweep reruns them.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from .run_folder import RunFolder
+from .runner import Runner
+
+
+class BatchRunner:
+    """Runs ``scenes`` (configured scenes of one kind) batched; ``run(outs)`` returns their
+    summaries in order (a failed member's entry is the exception it raised)."""
+
+    def __init__(self, scenes, progress: bool | None = None):
+        if not scenes:
+            raise ValueError("a batched cohort needs at least one scene")
+        names = {s.name for s in scenes}
+        if len(names) != 1:
+            raise ValueError(f"the scenes of a batch must be of one kind, got {sorted(names)}")
+        self.runners = [Runner(s, progress=False) for s in scenes]
+        self.progress = progress
+
+    def build(self) -> None:
+        """Each member's own build (model, start, controls), then the shared Model, State,
+        Control and Simulator, and each scene's views of them."""
+        from gouge_warp.batch import WorldState, batch_models, batch_state, world_control
+        from gouge_warp.simulator import Simulator
+
+        for r in self.runners:
+            r._t_start = time.perf_counter()
+            r._check_writers()
+            r.build()
+        scenes = [r.scene for r in self.runners]
+        cfg = scenes[0].config
+        self.model = batch_models([s.model for s in scenes])
+        self.sim = Simulator(self.model, dt=[s.sim.dt for s in scenes], check_interval=cfg["check_interval"])
+        self.state = batch_state(self.model, [s.state for s in scenes])
+        self.control = self.model.control()
+        for k, s in enumerate(scenes):
+            own = world_control(self.control, self.model, k)
+            own.load_host_arrays(s.control.host_arrays())  # (push copies them into the shared Control)
+            s.control = own
+            s.state = WorldState(self.model, self.state, k)
+
+    def run(self, outs) -> list:
+        outs = [Path(o) for o in outs]
+        if len(outs) != len(self.runners):
+            raise ValueError(f"{len(self.runners)} scenes need as many run folders, got {len(outs)}")
+        self.build()  # any failure here leaves no folder behind
+        started = []
+        try:
+            for r, out in zip(self.runners, outs):
+                r.folder = RunFolder(out)
+                r.folder.claim()
+                started.append(r)
+                r.steps = 0
+                r._open_products(resume=None)
+        except BaseException:
+            for r in started:
+                r.folder.remove_own_files()
+            raise
+        return self._loop()
+
+    def _loop(self) -> list:
+        from gouge_warp.io.progress import Progress
+
+        results: list = [None] * len(self.runners)
+        pending: dict[int, int] = {}  # world -> steps to its next record
+        chunk: dict[int, int] = {}  # world -> the length of its current chunk
+        live = []
+        for k, r in enumerate(self.runners):
+            try:
+                r._begin()
+                n = r._next_chunk()
+            except Exception as exc:  # noqa: BLE001 - one member's failure must not lose the others
+                self._member_failed(k, exc, results)
+                continue
+            if n is None:
+                results[k] = r._end()
+                self._idle(k)
+            else:
+                pending[k] = chunk[k] = n
+                live.append(k)
+        bar = Progress(phase=f"{self.runners[0].scene.name} x {len(self.runners)}",
+                       disable=None if self.progress is None else not self.progress)
+        try:
+            while pending:
+                n = min(pending.values())
+                self.sim.run(self.state, self.control, n)
+                bar.update(n, info=f"{len(pending)} of {len(self.runners)} worlds running")
+                for k in sorted(pending):
+                    pending[k] -= n
+                    if pending[k] > 0:
+                        continue
+                    r = self.runners[k]
+                    try:
+                        result = r._after_chunk(chunk[k])
+                        if result is None:
+                            nxt = r._next_chunk()
+                            if nxt is not None:
+                                pending[k] = chunk[k] = nxt
+                                continue
+                            result = r._end()
+                        results[k] = result
+                        r.folder.close_log()
+                    except Exception as exc:  # noqa: BLE001
+                        self._member_failed(k, exc, results)
+                    del pending[k]
+                    self._idle(k)
+        except BaseException as exc:
+            # a failure of the shared step (a status flag): every member still running ends here
+            for k in list(pending):
+                self._member_failed(k, exc, results)
+            bar.close()
+            if not isinstance(exc, Exception):
+                raise
+            return results
+        bar.close()
+        return results
+
+    def _member_failed(self, k: int, exc: BaseException, results: list) -> None:
+        r = self.runners[k]
+        try:
+            r._failed()
+        finally:
+            r.folder.close_log()
+        results[k] = exc
+
+    def _idle(self, k: int) -> None:
+        """A member that has ended: its walls stop and its servos let go, so that it idles
+        quietly (nothing of it is recorded any more) while the others go on."""
+        m, c = self.model, self.control
+        lo, hi = m.starts.body[k], m.starts.body[k + 1]
+        c.wall_velocity_np[lo:hi] = 0.0
+        c.wall_mode_np[lo:hi] = 0
+        c.push()
+
+
+def run_batched(scenes, outs, progress: bool | None = None) -> list:
+    """Run ``scenes`` as one batch into the folders ``outs``; returns each member's summary (or
+    the exception that ended it)."""
+    return BatchRunner(scenes, progress).run(outs)

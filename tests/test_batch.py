@@ -1,0 +1,136 @@
+"""Batched worlds (gouge_warp/batch.py, scenarios/batch_run.py): each world of a batch gives the
+run it would give alone, bit for bit on the CPU."""
+
+import json
+
+import h5py
+import numpy as np
+import pytest
+
+from gouge_warp.scenarios import scene_class
+from gouge_warp.scenarios.batch_run import run_batched
+from gouge_warp.scenarios.runner import resume_run, run_scene
+
+# short cases that reach every phase of each scene (benchmarks/compare_paths.py's, shortened)
+CASES = {
+    "brazilian": ("tiny", 3000, {}),
+    "oedometer": ("small", 8000, dict(approach_velocity=5, wall_velocity=5)),
+    "shear": ("small", 12000, dict(approach_velocity=5, ramp_time=2e-6, hold_window=1e-6, max_hold_time=3e-6,
+                                   shear_velocity=1)),
+}
+
+
+def scene(name, device, **kw):
+    preset, steps, extra = CASES[name]
+    cls = scene_class(name)
+    cfg = cls.configure(preset, None, dict(max_steps=steps, vtk=False, device=device, checkpoint_every_s=1e9,
+                                           snapshot_every=10) | extra | kw)
+    return cls(cfg)
+
+
+def final_checkpoint(run_dir):
+    path = sorted((run_dir / "checkpoints").glob("*.h5"))[-1]
+    with h5py.File(path, "r") as f:
+        data = {k: f["state"][k][()] for k in f["state"]} | {f"control/{k}": f["control"][k][()] for k in f["control"]}
+        counts, cap = data["cell_count"], f.attrs.get("fingerprint_json")
+    cap = json.loads(cap)["cell_capacity"]
+    items = data.pop("cell_items").reshape(-1, cap)
+    # entries past a cell's count are stale (never read): compare the listed ones only
+    data["cell_items"] = np.where(np.arange(cap)[None, :] < np.minimum(counts, cap)[:, None], items, -1)
+    return data
+
+
+def series(run_dir):
+    return np.genfromtxt(run_dir / "series.csv", delimiter=",", names=True)
+
+
+# (a different contact law in one world: per-world parameters)
+MEMBERS = {"brazilian": [dict(seed=0), dict(seed=1), dict(seed=1, k_n=3e15, c_bond=250e6)],
+           "oedometer": [dict(seed=0), dict(seed=3)],
+           "shear": [dict(seed=0), dict(seed=2)]}
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_each_world_of_a_batch_is_its_single_run(tmp_path, name, device):
+    members = MEMBERS[name]
+    outs = [tmp_path / f"world{k}" for k in range(len(members))]
+    results = run_batched([scene(name, device, **m) for m in members], outs, progress=False)
+    assert not [r for r in results if isinstance(r, BaseException)], results
+    for k, m in enumerate(members):
+        alone = tmp_path / f"alone{k}"
+        run_scene(scene(name, device, **m), alone, progress=False)
+        a, b = series(outs[k]), series(alone)
+        assert a.shape == b.shape and len(a) > 5
+        if device == "cpu":
+            assert (outs[k] / "series.csv").read_text() == (alone / "series.csv").read_text()
+            ca, cb = final_checkpoint(outs[k]), final_checkpoint(alone)
+            assert sorted(ca) == sorted(cb)
+            for key in ca:
+                assert np.array_equal(ca[key], cb[key]), (name, k, key)
+        else:
+            # CUDA: the order of the atomics differs between any two runs; the curves agree closely
+            for col in a.dtype.names:
+                scale = np.abs(b[col]).max() + 1e-30
+                assert np.abs(a[col] - b[col]).max() <= 1e-3 * scale, (name, k, col)
+    if len({m.get("seed") for m in members}) > 1:  # different samples: different runs
+        assert (outs[0] / "series.csv").read_text() != (outs[1] / "series.csv").read_text()
+
+
+def test_a_batched_member_stopped_at_a_limit_resumes_alone(tmp_path):
+    """A member's checkpoint is its single run's: `gouge-warp resume` continues it alone to the
+    same end as an uninterrupted single run."""
+    outs = [tmp_path / "w0", tmp_path / "w1"]
+    res = run_batched([scene("brazilian", "cpu", seed=0, max_steps=1500), scene("brazilian", "cpu", seed=1)], outs,
+                      progress=False)
+    assert res[0]["stopped"] and res[0]["steps"] < res[1]["steps"]  # (world 1 goes on to its own limit)
+    assert resume_run(outs[0], progress=False, overrides={"max_steps": 3000}) == 0
+    run_scene(scene("brazilian", "cpu", seed=0), tmp_path / "alone", progress=False)
+    assert (outs[0] / "series.csv").read_text() == (tmp_path / "alone" / "series.csv").read_text()
+
+
+def test_a_member_that_fails_ends_alone_and_the_others_finish(tmp_path, monkeypatch):
+    bad = scene("brazilian", "cpu", seed=1)
+
+    def broken():
+        raise RuntimeError("a measure that fails on purpose")
+
+    monkeypatch.setattr(bad, "measure", broken)
+    outs = [tmp_path / "w0", tmp_path / "w1", tmp_path / "w2"]
+    res = run_batched([scene("brazilian", "cpu", seed=0), bad, scene("brazilian", "cpu", seed=2)], outs,
+                      progress=False)
+    assert isinstance(res[1], RuntimeError)
+    for k in (0, 2):  # the others ran to their own step limit, as alone
+        assert res[k]["steps"] >= 3000 and list((outs[k] / "checkpoints").glob("*.h5"))
+
+
+def test_a_batch_refuses_worlds_that_cannot_share_the_kernels():
+    from gouge_warp.batch import batch_models
+
+    a = scene("brazilian", "cpu")
+    b = scene("brazilian", "cpu", precision="float32")
+    for s in (a, b):
+        from gouge_warp.scenarios.runner import Runner
+
+        Runner(s).build()
+    with pytest.raises(ValueError, match="precision"):
+        batch_models([a.model, b.model])
+
+
+def test_cohort_cli_runs_the_members_batched(tmp_path):
+    """`gouge-warp run brazilian --seeds 0..1 --batch 2`: the members, batched, are the cohort's
+    one-by-one members (the same folders and statistics)."""
+    from gouge_warp.cli import main
+
+    sets = []
+    for k, v in dict(disc_diameter=60e-6, subgrain_size=10e-6, platen_velocity=1.0, max_strain=0.002,
+                     record_strain=1e-4, vtk="false", device="cpu", snapshot_every=0).items():
+        sets += ["--set", f"{k}={v}"]
+    common = ["run", "brazilian", "--seeds", "0..1", "--workers", "0", "--quiet"]
+    assert main(common + ["--batch", "2", "--out", str(tmp_path / "batched")] + sets) == 0
+    assert main(common + ["--out", str(tmp_path / "single")] + sets) == 0
+    for case in ("case_000_seed=0", "case_001_seed=1"):
+        a = (tmp_path / "batched" / case / "series.csv").read_text()
+        assert a == (tmp_path / "single" / case / "series.csv").read_text()
+    sa = json.loads((tmp_path / "batched" / "cohort_stats.json").read_text())
+    sb = json.loads((tmp_path / "single" / "cohort_stats.json").read_text())
+    assert sa["values"]["diametral_strength_pa"] == sb["values"]["diametral_strength_pa"]
