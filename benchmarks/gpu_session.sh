@@ -68,7 +68,7 @@ pack() {  # every run folder without its checkpoints, one archive each, and one 
     name=$(basename "$r")
     tar -czf "$OUT/$name.tgz" -C "$RUNS" --exclude=checkpoints "$name" 2>/dev/null
   done
-  for f in throughput restart_tolerance speed_vs_error; do
+  for f in throughput restart_tolerance speed_vs_error cohort; do
     cp "benchmarks/results/$f.json" "$LOGS/" 2>/dev/null
   done
   cp "$RUNS"/*.log "$RUNS"/*.out benchmarks/results/speed_vs_error_brazilian.png "$LOGS/" 2>/dev/null
@@ -184,6 +184,12 @@ case "${1:-main}" in
     timeout ${TP_T:-60} python3 benchmarks/throughput.py --device $DEV --n $TP_N --periodic no --steps 1000 \
       --precision float64 --no-save > "$LOGS/throughput.log" 2>&1
     echo "throughput rc=$? at $(elapsed) s"; grep "N=" "$LOGS/throughput.log"
+    # COHORT_N=20: a batched Brazilian cohort against one by one (benchmarks/cohort.py)
+    if [ -n "${COHORT_N:-}" ]; then
+      timeout ${COHORT_T:-150} python3 benchmarks/cohort.py --scene brazilian --preset tiny --n-worlds $COHORT_N \
+        --device $DEV ${COHORT_SET:-} > "$LOGS/cohort.log" 2>&1
+      echo "cohort rc=$? at $(elapsed) s"; tail -n 4 "$LOGS/cohort.log"
+    fi
     pack ;;
   poll)
     cd /tmp/tree 2>/dev/null; env_on
