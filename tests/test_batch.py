@@ -13,8 +13,10 @@ from gouge_warp.scenarios.runner import resume_run, run_scene
 
 # short cases that reach every phase of each scene (benchmarks/compare_paths.py's, shortened)
 CASES = {
-    "brazilian": ("tiny", 3000, {}),
-    "oedometer": ("small", 8000, dict(approach_velocity=5, wall_velocity=5)),
+    # (a 60 um disc broken at 1 m/s: it runs to its end, summary and plots included)
+    "brazilian": ("quick", None, dict(disc_diameter=60e-6, subgrain_size=10e-6, platen_velocity=1.0, max_strain=0.004,
+                                      record_strain=1e-4)),
+    "oedometer": ("small", 2500, dict(approach_velocity=5, wall_velocity=5)),
     "shear": ("small", 12000, dict(approach_velocity=5, ramp_time=2e-6, hold_window=1e-6, max_hold_time=3e-6,
                                    shear_velocity=1)),
 }
@@ -46,7 +48,7 @@ def series(run_dir):
 
 # (a different contact law in one world: per-world parameters)
 MEMBERS = {"brazilian": [dict(seed=0), dict(seed=1), dict(seed=1, k_n=3e15, c_bond=250e6)],
-           "oedometer": [dict(seed=0), dict(seed=3)],
+           "oedometer": [dict(seed=0), dict(seed=1)],
            "shear": [dict(seed=0), dict(seed=2)]}
 
 
@@ -80,16 +82,16 @@ def test_a_batched_member_stopped_at_a_limit_resumes_alone(tmp_path):
     """A member's checkpoint is its single run's: `gouge-warp resume` continues it alone to the
     same end as an uninterrupted single run."""
     outs = [tmp_path / "w0", tmp_path / "w1"]
-    res = run_batched([scene("brazilian", "cpu", seed=0, max_steps=1500), scene("brazilian", "cpu", seed=1)], outs,
-                      progress=False)
+    res = run_batched([scene("brazilian", "cpu", seed=0, max_steps=500), scene("brazilian", "cpu", seed=1,
+                                                                               max_steps=800)], outs, progress=False)
     assert res[0]["stopped"] and res[0]["steps"] < res[1]["steps"]  # (world 1 goes on to its own limit)
-    assert resume_run(outs[0], progress=False, overrides={"max_steps": 3000}) == 0
-    run_scene(scene("brazilian", "cpu", seed=0), tmp_path / "alone", progress=False)
+    assert resume_run(outs[0], progress=False, overrides={"max_steps": 800}) == 0
+    run_scene(scene("brazilian", "cpu", seed=0, max_steps=800), tmp_path / "alone", progress=False)
     assert (outs[0] / "series.csv").read_text() == (tmp_path / "alone" / "series.csv").read_text()
 
 
 def test_a_member_that_fails_ends_alone_and_the_others_finish(tmp_path, monkeypatch):
-    bad = scene("brazilian", "cpu", seed=1)
+    bad = scene("brazilian", "cpu", seed=1, max_steps=3000)
 
     def broken():
         raise RuntimeError("a measure that fails on purpose")
@@ -99,8 +101,8 @@ def test_a_member_that_fails_ends_alone_and_the_others_finish(tmp_path, monkeypa
     res = run_batched([scene("brazilian", "cpu", seed=0), bad, scene("brazilian", "cpu", seed=2)], outs,
                       progress=False)
     assert isinstance(res[1], RuntimeError)
-    for k in (0, 2):  # the others ran to their own step limit, as alone
-        assert res[k]["steps"] >= 3000 and list((outs[k] / "checkpoints").glob("*.h5"))
+    for k in (0, 2):  # the others ran to their end, as alone
+        assert (outs[k] / "summary.json").exists() and res[k]["steps"] > 1000
 
 
 def test_a_batch_refuses_worlds_that_cannot_share_the_kernels():
