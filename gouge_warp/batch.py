@@ -33,6 +33,7 @@ import warp as wp
 from .declared import warp_dtype
 from .kernels.broadphase import grid_struct
 from .kernels.data import fill
+from .kernels.types import Status, StatusEntry
 
 # Model arrays holding indices, and what they index (offset by that world's first one). A
 # negative value means "none" and stays as it is.
@@ -264,12 +265,15 @@ class WorldState:
     def _own_status(self) -> np.ndarray:
         """The status word as the world's single run has it: its own rebuilds (a batch starts at
         step 0) and, if the bad body is its own, that body."""
-        from .kernels.types import StatusEntry
-
         st = self.shared.status.numpy().copy()
         b = int(st[StatusEntry.BAD_BODY])
         lo, hi = self.batch.starts.body[self.world], self.batch.starts.body[self.world + 1]
-        st[StatusEntry.BAD_BODY] = b - lo if lo <= b < hi else 0
+        if lo <= b < hi:
+            st[StatusEntry.BAD_BODY] = b - lo
+        elif int(st[StatusEntry.FLAGS]) & int(Status.NONFINITE | Status.RUNAWAY | Status.DEEP_PENETRATION):
+            # another world's failure: not this one's (its flags go with that world's body)
+            st[StatusEntry.FLAGS] &= ~int(Status.NONFINITE | Status.RUNAWAY | Status.DEEP_PENETRATION)
+            st[StatusEntry.BAD_BODY] = st[StatusEntry.BAD_STEP] = 0
         st[StatusEntry.REBUILDS] = int(self.shared.contacts.rebuild_count.numpy()[self.world])
         return st
 
@@ -336,12 +340,18 @@ def batch_state(batch_model, states):
                 values = _join_cells(b, states, arrays)
             elif f.length == "n_worlds":
                 values = np.concatenate(arrays)
-            elif f.name in ("event_bond", "event_step", "event_mode"):
-                values = np.zeros(getattr(owner_of(shared), f.name).shape[0], dtype=np.int32)  # (no event yet)
+            elif f.name in ("event_bond", "event_step", "event_mode", "event_count"):
+                continue  # (joined below)
+            elif f.name == "status":
+                if any(int(a[StatusEntry.FLAGS]) for a in arrays):
+                    raise ValueError("a batch starts from members without status flags")
+                values = np.max(np.stack(arrays), axis=0)  # (counters and high-water marks: the largest)
+            elif f.name == "rebuild_count":
+                # each world's rebuilds so far: its status word's (a restored member's own count)
+                values = np.array([int(s.status.numpy()[StatusEntry.REBUILDS]) for s in states], dtype=np.int32)
             elif f.length in ("one", "status_size"):
                 if any(np.any(a != arrays[0]) for a in arrays):
-                    raise ValueError(f"the members of a batch must start alike in {f.name} (no breakage event, no "
-                                     f"status flag, the same step)")
+                    raise ValueError(f"the members of a batch must start alike in {f.name} (the same step)")
                 values = arrays[0]
             else:
                 rows = _ROWS_OF[f.length]
@@ -358,6 +368,17 @@ def batch_state(batch_model, states):
                     values = arrays[0][:1]
             target = getattr(owner_of(shared), f.name)
             target.assign(wp.array(values, dtype=target.dtype, device=b.device))
+    # the breakage logs, one after the other (a world's view keeps its own events in their order)
+    logs = [s.breakage_events() for s in states]
+    n = sum(len(e["bond"]) for e in logs)
+    for name, key in (("event_bond", "bond"), ("event_step", "step"), ("event_mode", "mode")):
+        target = getattr(shared, name)
+        values = np.zeros(target.shape[0], dtype=np.int32)
+        if n:
+            parts = [e[key] + (b.starts.bond[k] if key == "bond" else 0) for k, e in enumerate(logs)]
+            values[:n] = np.concatenate(parts)
+        target.assign(wp.array(values, dtype=wp.int32, device=b.device))
+    shared.event_count.assign(wp.array([n], dtype=wp.int32, device=b.device))
     return shared
 
 

@@ -360,6 +360,13 @@ class Model:
     TABLES = TABLES
 
     @classmethod
+    def batch(cls, models) -> "Model":
+        """One Model of several finalized single models, as worlds 0, 1, ... (gouge_warp/batch.py)."""
+        from .batch import batch_models  # (batch.py imports this module)
+
+        return batch_models(models)
+
+    @classmethod
     def _build(cls, b: ModelBuilder, law: ContactLaw, device: str, precision: str, opt: ContactOptions) -> "Model":
         m = cls()
         T = types_for(precision)

@@ -49,6 +49,8 @@ class Simulator:
         else:
             if dt is None:
                 dt = self.dt_safety * model.dt_critical
+            if isinstance(dt, (tuple, list)) and len(dt) == 1:  # (a batch of one world)
+                dt = dt[0]
             self.dt = self.validate_dt(dt)
         self.check_interval = int(check_interval)
         self.use_graph = use_graph and model.device.startswith("cuda")
@@ -154,21 +156,27 @@ class Simulator:
         if not flags:
             return
         m = self.model
-        if flags & Status.NONFINITE or flags & Status.RUNAWAY:
+        if flags & (Status.NONFINITE | Status.RUNAWAY | Status.DEEP_PENETRATION):
+            # the bad body's own scene (a batched model: its world's model, numbering and dt)
             b = int(st[StatusEntry.BAD_BODY])
+            dt, where = self.dt, ""
+            if getattr(m, "n_worlds", 1) > 1:
+                w = int(m.body_world_np[b])
+                m, dt, b, where = m.members[w], self.dt[w], b - int(m.starts.body[w]), f"world {w}: "
+            who = f"{where}{m.body_names[b]} (body {b})"
+        if flags & Status.NONFINITE or flags & Status.RUNAWAY:
             what = "a non-finite pose or velocity" if flags & Status.NONFINITE else (
                 f"a displacement above {m.runaway_step:.3g} m in one step")
             raise InstabilityError(
-                f"{m.body_names[b]} (body {b}) showed {what} at step {int(st[StatusEntry.BAD_STEP])}: the integration "
-                f"blew up. Likely causes: dt = {self.dt:.3e} s too large for the stiffest contact (critical estimate "
+                f"{who} showed {what} at step {int(st[StatusEntry.BAD_STEP])}: the integration "
+                f"blew up. Likely causes: dt = {dt:.3e} s too large for the stiffest contact (critical estimate "
                 f"{m.dt_critical:.3e} s), a deep initial overlap, or an imposed wall velocity that is too fast")
         if flags & Status.DEEP_PENETRATION:
-            b = int(st[StatusEntry.BAD_BODY])
             raise InstabilityError(
-                f"{m.body_names[b]} (body {b}): a contact overlap exceeded the limit "
+                f"{who}: a contact overlap exceeded the limit "
                 f"({m.overlap_limit:.3g} m, ContactOptions.overlap_fraction = {m.options.overlap_fraction:g} of the median subgrain size) at step {int(st[StatusEntry.BAD_STEP])}: "
                 f"the next steps could tunnel through. "
-                f"Likely causes: a loading velocity too fast for the contact stiffness, dt = {self.dt:.3e} s too "
+                f"Likely causes: a loading velocity too fast for the contact stiffness, dt = {dt:.3e} s too "
                 f"large, or an initial overlap")
         if flags & Status.SLOT_OVERFLOW:
             raise BufferOverflowError(

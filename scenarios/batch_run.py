@@ -10,15 +10,20 @@ Runner's own pieces: ``_next_chunk``, ``_after_chunk``, ``_end``). A member whos
 others until the last one ends: what it does then is written nowhere.
 
 A member's checkpoints are those of its single run (its own numbering), so a member stopped at
-``max_wall_time_s`` continues alone with ``gouge-warp resume``. A numerical failure (a status
-flag: instability, overflow) stops the whole batch, naming the world; the members' folders keep
-their series so far, and a sweep reruns them.
+``max_wall_time_s`` continues alone with ``gouge-warp resume``. A member that blows up (a
+non-finite or runaway body, an overlap past the guard: the status word names its body) fails
+alone, as it would alone: the members still running are rebuilt into a new batch from their own
+arrays (exactly their states: the step is the same arithmetic) and go on. A buffer overflow
+names no world and stops the whole batch; the members' folders keep their series so far, and a
+sweep reruns them.
 """
 
 from __future__ import annotations
 
 import time
 from pathlib import Path
+
+from gouge_warp.errors import InstabilityError
 
 from .run_folder import RunFolder
 from .runner import Runner
@@ -40,24 +45,55 @@ class BatchRunner:
     def build(self) -> None:
         """Each member's own build (model, start, controls), then the shared Model, State,
         Control and Simulator, and each scene's views of them."""
-        from gouge_warp.batch import WorldState, batch_models, batch_state, world_control
-        from gouge_warp.simulator import Simulator
-
         for r in self.runners:
             r._t_start = time.perf_counter()
             r._check_writers()
             r.build()
         scenes = [r.scene for r in self.runners]
-        cfg = scenes[0].config
+        self._assemble(list(range(len(scenes))), [s.state for s in scenes], [s.control.host_arrays() for s in scenes])
+
+    def _assemble(self, members: list[int], states, controls) -> None:
+        """The shared Model, Simulator, State and Control of ``members`` (runner indices), from
+        their own States and Control host arrays; each member's scene gets its views."""
+        from gouge_warp.batch import WorldState, batch_models, batch_state, world_control
+        from gouge_warp.simulator import Simulator
+
+        scenes = [self.runners[k].scene for k in members]
+        self.members = list(members)  # world w of the batch is runner members[w]
         self.model = batch_models([s.model for s in scenes])
-        self.sim = Simulator(self.model, dt=[s.sim.dt for s in scenes], check_interval=cfg["check_interval"])
-        self.state = batch_state(self.model, [s.state for s in scenes])
+        self.sim = Simulator(self.model, dt=[s.sim.dt for s in scenes], check_interval=scenes[0].config["check_interval"])
+        self.state = batch_state(self.model, states)
         self.control = self.model.control()
-        for k, s in enumerate(scenes):
-            own = world_control(self.control, self.model, k)
-            own.load_host_arrays(s.control.host_arrays())  # (push copies them into the shared Control)
+        for w, (s, arrays) in enumerate(zip(scenes, controls)):
+            own = world_control(self.control, self.model, w)
+            own.load_host_arrays(arrays)  # (push copies them into the shared Control)
             s.control = own
-            s.state = WorldState(self.model, self.state, k)
+            s.state = WorldState(self.model, self.state, w)
+
+    def _without(self, gone: int, pending) -> None:
+        """Go on without a world whose step failed (its state is lost, the others' are not): the
+        members still running, rebuilt as a new batch from their views' own arrays."""
+        keep = [k for k in self.members if k in pending and k != gone]
+        if not keep:
+            return
+        states, controls = [], []
+        for k in keep:
+            s = self.runners[k].scene
+            own = s.model.state()
+            own.load_arrays(s.state.arrays())
+            states.append(own)
+            controls.append(s.control.host_arrays())
+        self._assemble(keep, states, controls)
+
+    def _failed_world(self, pending) -> int | None:
+        """The runner whose world a status failure names (its bad body), None if it names none."""
+        from gouge_warp.kernels.types import Status, StatusEntry
+
+        st = self.state.status.numpy()
+        if not int(st[StatusEntry.FLAGS]) & int(Status.NONFINITE | Status.RUNAWAY | Status.DEEP_PENETRATION):
+            return None
+        k = self.members[int(self.model.body_world_np[int(st[StatusEntry.BAD_BODY])])]
+        return k if k in pending else None
 
     def run(self, outs) -> list:
         outs = [Path(o) for o in outs]
@@ -103,7 +139,18 @@ class BatchRunner:
         try:
             while pending:
                 n = min(pending.values())
-                self.sim.run(self.state, self.control, n)
+                before = self.state.step
+                try:
+                    self.sim.run(self.state, self.control, n)
+                except InstabilityError as exc:
+                    # one world blew up: it ends (as it would alone), the others go on without it
+                    bad = self._failed_world(pending)
+                    if bad is None:
+                        raise
+                    n = self.state.step - before
+                    self._member_failed(bad, exc, results)
+                    del pending[bad]
+                    self._without(bad, pending)
                 bar.update(n, info=f"{len(pending)} of {len(self.runners)} worlds running")
                 for k in sorted(pending):
                     pending[k] -= n
@@ -146,8 +193,11 @@ class BatchRunner:
     def _idle(self, k: int) -> None:
         """A member that has ended: its walls stop and its servos let go, so that it idles
         quietly (nothing of it is recorded any more) while the others go on."""
+        if k not in self.members:
+            return  # (not in the batch any more)
+        w = self.members.index(k)
         m, c = self.model, self.control
-        lo, hi = m.starts.body[k], m.starts.body[k + 1]
+        lo, hi = m.starts.body[w], m.starts.body[w + 1]
         c.wall_velocity_np[lo:hi] = 0.0
         c.wall_mode_np[lo:hi] = 0
         c.push()

@@ -136,3 +136,28 @@ def test_cohort_cli_runs_the_members_batched(tmp_path):
     sa = json.loads((tmp_path / "batched" / "cohort_stats.json").read_text())
     sb = json.loads((tmp_path / "single" / "cohort_stats.json").read_text())
     assert sa["values"]["diametral_strength_pa"] == sb["values"]["diametral_strength_pa"]
+
+
+def test_a_world_that_blows_up_fails_alone_and_the_others_are_still_their_single_runs(tmp_path):
+    """A contact stiffness far too soft for the loading trips the overlap guard in one world;
+    that member fails as it does alone (the same error), and the others, rebuilt into a new
+    batch without it, finish as their single runs, bit for bit."""
+    from gouge_warp.scenarios.oedometer import OedometerScene
+
+    micro = dict(snapshot_every=0, vtk=False, n_grains=2, box_size=40e-6, grain_diameter=18e-6, max_strain=0.01,
+                 wall_velocity=2.0, approach_velocity=2.0, map_strains="0.01", device="cpu")
+
+    def oed(**kw):
+        return OedometerScene(OedometerScene.configure("small", None, micro | kw))
+
+    members = [dict(seed=0), dict(k_n=1e11, k_t=1e11, k_bond=1e11)]
+    outs = [tmp_path / f"w{k}" for k in range(2)]
+    res = run_batched([oed(**m) for m in members], outs, progress=False)
+    assert isinstance(res[1], Exception) and "overlap" in str(res[1]), res
+    with pytest.raises(Exception) as alone_error:
+        run_scene(oed(**members[1]), tmp_path / "alone_soft", progress=False)
+    assert str(res[1]) == "world 1: " + str(alone_error.value)  # the same body, step and numbers as alone
+    for k in (0,):
+        assert (outs[k] / "summary.json").exists()
+        run_scene(oed(**members[k]), tmp_path / f"alone{k}", progress=False)
+        assert (outs[k] / "series.csv").read_text() == (tmp_path / f"alone{k}" / "series.csv").read_text()
