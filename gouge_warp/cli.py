@@ -104,6 +104,10 @@ def cmd_sweep(args) -> int:
     return _exit_code(table)
 
 
+BATCH_HELP = ("cases stepped together as the worlds of one batch (one launch per stage for all; each member's results "
+              "are those of its single run). Default: 1 on the CPU, on a GPU the cases shared evenly over the workers")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="gouge-warp", description="2D DEM of breakable angular grains on Warp")
     sub = p.add_subparsers(dest="command", required=True)
@@ -117,9 +121,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "each under --out, the members' table and cohort_stats.csv (mean, spread, standard error)")
     r.add_argument("--workers", type=int, default=None, help="with --seeds: local Dask worker processes (default: "
                    "one per GPU, or per CPU core; 0: one after the other here)")
-    r.add_argument("--batch", type=int, default=None, metavar="N", help="cases stepped together as the worlds of one batch (one launch per stage for all; each "
-                   "member's results are those of its single run). Default: 1 on the CPU, on a GPU the cases shared "
-                   "evenly over the workers")
+    r.add_argument("--batch", type=int, default=None, metavar="N", help=BATCH_HELP)
     _add_scene_options(r)
     r.set_defaults(func=cmd_run)
     s = sub.add_parser("resume", help="continue a run from its last checkpoint")
@@ -137,9 +139,7 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--quiet", action="store_true")
     w.add_argument("--workers", type=int, default=None, help="local Dask worker processes (default: one per GPU, "
                    "or per CPU core; 0: run the cases here, one after the other)")
-    w.add_argument("--batch", type=int, default=None, metavar="N", help="cases stepped together as the worlds of one batch (one launch per stage for all; each "
-                   "member's results are those of its single run). Default: 1 on the CPU, on a GPU the cases shared "
-                   "evenly over the workers")
+    w.add_argument("--batch", type=int, default=None, metavar="N", help=BATCH_HELP)
     w.add_argument("--collect-only", action="store_true", help="run nothing: the table and plots of the cases "
                    "already finished in --out (a sweep stopped part-way), the others listed as 'not run'")
     w.add_argument("--scheduler", default=None, metavar="ADDRESS",

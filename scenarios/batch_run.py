@@ -61,7 +61,8 @@ class BatchRunner:
         scenes = [self.runners[k].scene for k in members]
         self.members = list(members)  # world w of the batch is runner members[w]
         self.model = batch_models([s.model for s in scenes])
-        self.sim = Simulator(self.model, dt=[s.sim.dt for s in scenes], check_interval=scenes[0].config["check_interval"])
+        self.sim = Simulator(self.model, dt=[s.sim.dt for s in scenes],
+                             check_interval=scenes[0].config["check_interval"])
         self.state = batch_state(self.model, states)
         self.control = self.model.control()
         for w, (s, arrays) in enumerate(zip(scenes, controls)):

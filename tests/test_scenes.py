@@ -276,11 +276,13 @@ def test_shared_helpers_number_list_and_to_jsonable():
     assert json.dumps(value, allow_nan=False)  # standard JSON
 
 
-def test_a_sweep_on_a_two_worker_dask_cluster_reports_a_failing_case_and_resumes(tmp_path, capsys):
+@pytest.mark.parametrize("batch", [None, 2])
+def test_a_sweep_on_a_two_worker_dask_cluster_reports_a_failing_case_and_resumes(tmp_path, capsys, batch):
     """Two cases on a local 2-worker Dask cluster: one blows up on its own (a contact stiffness far
     too soft for the loading: the overlap guard), the other finishes; the table (CSV and HDF5) says
     which; run again, the finished case is skipped by its configuration key and only the failed
-    one runs."""
+    one runs. With batch = 2 both cases are the worlds of one batch on one worker: the failing
+    world fails alone and the other still finishes."""
     import csv
 
     import h5py
@@ -291,7 +293,7 @@ def test_a_sweep_on_a_two_worker_dask_cluster_reports_a_failing_case_and_resumes
     study.write_text(MICRO_STUDY.replace("[vary]\nc_bond = [100e6, 300e6]", "[vary]\nk_n = [1e11, 2e15]")
                      .replace('t_bond = "c_bond"', 'k_t = "k_n"\nk_bond = "k_n"').replace('x = "c_bond"', 'x = "k_n"'))
     out = tmp_path / "out"
-    table = run_sweep(study, out, device="cpu", quiet=True, workers=2)
+    table = run_sweep(study, out, device="cpu", quiet=True, workers=2, batch=batch)
     rows = list(csv.DictReader(open(table)))
     assert [r["status"] for r in rows] == ["failed", "ok"]
     assert "InstabilityError" in rows[0]["error"] and "overlap" in rows[0]["error"]
@@ -301,7 +303,7 @@ def test_a_sweep_on_a_two_worker_dask_cluster_reports_a_failing_case_and_resumes
     finished = out / rows[1]["case"] / "summary.json"
     stamp = finished.stat().st_mtime_ns
     capsys.readouterr()
-    run_sweep(study, out, device="cpu", quiet=True, workers=2)
+    run_sweep(study, out, device="cpu", quiet=True, workers=2, batch=batch)
     assert "1 of 2 cases already finished; running 1" in capsys.readouterr().out
     assert finished.stat().st_mtime_ns == stamp  # not run again
 
