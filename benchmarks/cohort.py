@@ -6,7 +6,9 @@ one, on one device; and how far the batched members are from their single runs.
 
 Both ways run the same members (sample seeds 0 .. n-1) into run folders under --work, with every
 product on but VTK; the wall times include building each member (sample, tessellation, model)
-and writing its products, i.e. what a user waits for. The record goes to
+and writing its products, i.e. what a user waits for (batched_speedup); the time spent building
+(sample, model, start: the same work both ways, on the CPU) is also taken out
+(stepping_speedup). The record goes to
 benchmarks/results/cohort.json (benchmark "cohort", n_worlds, batched_speedup, the device).
 On the CPU the members must be bit-identical (the script fails otherwise); on CUDA it reports
 the largest relative difference of each member's series from its single run.
@@ -44,6 +46,23 @@ def main() -> int:
     from gouge_warp.scenarios.runner import run_scene
 
     init_warp()
+    from gouge_warp.scenarios.batch_run import BatchRunner
+    from gouge_warp.scenarios.runner import Runner
+
+    # the time spent building (sample, tessellation, model, start), apart from the stepping
+    built = [0.0]
+
+    def timed(build):
+        def wrapper(self, *a):
+            t0 = time.perf_counter()
+            try:
+                return build(self, *a)
+            finally:
+                built[0] += time.perf_counter() - t0
+        return wrapper
+
+    Runner.build = timed(Runner.build)  # (a batch builds its members with it, then assembles them)
+    BatchRunner._assemble = timed(BatchRunner._assemble)
     cls = scene_class(args.scene)
     sets = dict(vtk=False, device=args.device, checkpoint_every_s=1e9) | parse_set(args.sets)
 
@@ -57,18 +76,23 @@ def main() -> int:
     # compile every kernel variant first, so that neither way pays for it
     run_scene(scene(0), work / "warmup", progress=False)
     t = time.perf_counter()
+    built[0] = 0.0
     res = run_batched([scene(s) for s in seeds], [work / "batched" / f"seed{s}" for s in seeds], progress=False)
     t_batched = time.perf_counter() - t
+    build_batched = built[0]
     failed = [s for s, r in zip(seeds, res) if isinstance(r, BaseException)]
     print(f"batched: {args.n_worlds} worlds in {t_batched:.1f} s" + (f"; failed: {failed}" if failed else ""))
     rec = base_record("cohort", device_description(resolve_device(args.device))) | dict(
         scene=args.scene, preset=args.preset, sets={k: str(v) for k, v in parse_set(args.sets).items()},
-        n_worlds=args.n_worlds, batched_s=t_batched, failed=failed)
+        n_worlds=args.n_worlds, batched_s=t_batched, batched_build_s=build_batched, failed=failed,
+        steps=[r.get("steps") for r in res if isinstance(r, dict)])
     if not args.skip_single:
         t = time.perf_counter()
+        built[0] = 0.0
         for s in seeds:
             run_scene(scene(s), work / "single" / f"seed{s}", progress=False)
         t_single = time.perf_counter() - t
+        build_single = built[0]
         diffs = []
         for s in seeds:
             if s in failed:
@@ -79,10 +103,14 @@ def main() -> int:
                 diffs.append(float("inf"))
                 continue
             diffs.append(max(float(np.abs(a[c] - b[c]).max() / (np.abs(b[c]).max() + 1e-300)) for c in b.dtype.names))
-        rec |= dict(single_s=t_single, batched_speedup=t_single / t_batched,
-                    max_relative_series_difference=max(diffs) if diffs else None)
-        print(f"one by one: {t_single:.1f} s; batched speed-up {t_single / t_batched:.2f}; largest relative "
-              f"difference of a member's series from its single run: {rec['max_relative_series_difference']:.3g}")
+        # the stepping alone (with the records, snapshots and checkpoints between chunks)
+        step_b, step_s = t_batched - build_batched, t_single - build_single
+        rec |= dict(single_s=t_single, single_build_s=build_single, batched_speedup=t_single / t_batched,
+                    stepping_speedup=step_s / step_b, max_relative_series_difference=max(diffs) if diffs else None)
+        print(f"one by one: {t_single:.1f} s ({build_single:.1f} s building); batched: {t_batched:.1f} s "
+              f"({build_batched:.1f} s building); speed-up {t_single / t_batched:.2f} in all, "
+              f"{step_s / step_b:.2f} stepping; largest relative difference of a member's series from its single "
+              f"run: {rec['max_relative_series_difference']:.3g}")
         if resolve_device(args.device) == "cpu" and any(d != 0 for d in diffs):
             print("FAIL: on the CPU a batched member must equal its single run bit for bit")
             return 1
