@@ -62,6 +62,8 @@ def compare(v, ref, scene) -> dict:
                member_wall_time_s=v["stats"]["values"]["wall_time_s"]["mean"],
                steps_mean=v["stats"]["values"]["steps"]["mean"])
     rec["cost_ratio"] = ref["stats"]["values"]["wall_time_s"]["mean"] / rec["member_wall_time_s"]
+    # steps do not depend on what else the machine was doing; wall times do
+    rec["step_ratio"] = ref["stats"]["values"]["steps"]["mean"] / rec["steps_mean"]
     for key in METRICS[scene]:
         a, b = v["stats"]["values"].get(key), ref["stats"]["values"].get(key)
         if a is None or b is None:
@@ -79,6 +81,10 @@ def compare(v, ref, scene) -> dict:
         m = np.interp(grid, cv[x], cv[f"{y}_mean"])
         r = np.interp(grid, cr[x], cr[f"{y}_mean"])
         e = np.hypot(np.interp(grid, cv[x], cv[f"{y}_sem"]), np.interp(grid, cr[x], cr[f"{y}_sem"]))
+        # (friction is NaN where a member's block lost the gouge: those points are left out)
+        ok = np.isfinite(m) & np.isfinite(r) & np.isfinite(e)
+        m, r, e = m[ok], r[ok], e[ok]
+        rec[f"{y}_curve_points"] = int(ok.sum())
         rec[f"{y}_curve_l2"] = float(np.linalg.norm(m - r) / max(np.linalg.norm(r), 1e-300))
         # the same norm of the standard error: a curve difference below it is not resolved
         rec[f"{y}_curve_sem_l2"] = float(np.linalg.norm(e) / max(np.linalg.norm(r), 1e-300))
@@ -86,14 +92,14 @@ def compare(v, ref, scene) -> dict:
 
 
 def table(records, scene) -> str:
-    head = ["variant", "members", "member wall time (s)", "cost vs reference"]
+    head = ["variant", "members", "mean steps", "reference steps / steps", "member wall time (s)"]
     for key in METRICS[scene]:
         head += [f"{key} mean +- sem", "difference +- sem"]
     head += ["friction curve l2 % (its sem %)"]
     lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
     for r in records:
         cells = [r["variant"], str(r["n_finished"]) + (f" (failed {r['failed']})" if r["failed"] else ""),
-                 f"{r['member_wall_time_s']:.0f}", f"{1 / r['cost_ratio']:.2f}"]
+                 f"{r['steps_mean']:.0f}", f"{r['step_ratio']:.2f}", f"{r['member_wall_time_s']:.0f}"]
         for key in METRICS[scene]:
             s = r.get(key)
             if s is None:
@@ -123,7 +129,8 @@ def plot(results, records, scene, path: Path, title: str) -> None:
         a0.fill_between(c[x], c[f"{y}_mean"] - c[f"{y}_sem"], c[f"{y}_mean"] + c[f"{y}_sem"], alpha=0.2)
         a0.plot(c[x], c[f"{y}_mean"], lw=1.4 if v["name"] == "reference" else 1.0, label=v["name"])
     a0.set_xlabel(f"{x} (m)")
-    a0.set_ylabel(f"mean {y} (band: +- standard error)")
+    a0.set_ylabel(f"mean {y}")
+    a0.set_title("bands: +- 1 standard error; gaps: a member's block off the gouge", fontsize=8)
     a0.grid(alpha=0.3)
     a0.legend(fontsize=8)
     key = METRICS[scene][1]
@@ -131,15 +138,16 @@ def plot(results, records, scene, path: Path, title: str) -> None:
         s = r.get(key)
         if s is None:
             continue
-        a1.errorbar(r["cost_ratio"], s["difference"], yerr=2 * s["difference_sem"], fmt="o", capsize=3)
-        a1.annotate(r["variant"], (r["cost_ratio"], s["difference"]), fontsize=7, xytext=(4, 4),
+        a1.errorbar(r["step_ratio"], s["difference"], yerr=2 * s["difference_sem"], fmt="o", capsize=3)
+        a1.annotate(r["variant"], (r["step_ratio"], s["difference"]), fontsize=7, xytext=(4, 4),
                     textcoords="offset points")
     a1.axhline(0.0, color="0.5", lw=0.8)
     a1.set_xscale("log")
-    a1.set_xlabel("speed-up against the reference (mean member wall time)")
-    a1.set_ylabel(f"{key}: mean - reference mean (bars: 2 standard errors)")
+    a1.set_xlabel("speed-up against the reference (its mean steps / the variant's)")
+    a1.set_ylabel(f"{key}: mean - reference mean")
+    a1.set_title("bars: 2 standard errors of the difference", fontsize=8)
     a1.grid(alpha=0.3, which="both")
-    fig.suptitle(title, fontsize=9)
+    fig.suptitle(title, fontsize=9, y=0.995)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
