@@ -71,9 +71,10 @@ class BatchRunner:
             s.control = own
             s.state = WorldState(self.model, self.state, w)
 
-    def _without(self, gone: int, pending) -> None:
-        """Go on without a world whose step failed (its state is lost, the others' are not): the
-        members still running, rebuilt as a new batch from their views' own arrays."""
+    def _without(self, gone: int | None, pending) -> None:
+        """Go on with the members still running only (without a world whose step failed, whose
+        state is lost, or without the ended ones): a new batch from their views' own arrays,
+        which are exactly their states."""
         keep = [k for k in self.members if k in pending and k != gone]
         if not keep:
             return
@@ -172,6 +173,7 @@ class BatchRunner:
                         self._member_failed(k, exc, results)
                     del pending[k]
                     self._idle(k)
+                self._shrink(pending)
         except BaseException as exc:
             # a failure of the shared step (a status flag): every member still running ends here
             for k in list(pending):
@@ -190,6 +192,18 @@ class BatchRunner:
         finally:
             r.folder.close_log()
         results[k] = exc
+
+    def _shrink(self, pending) -> None:
+        """Drop the ended members once they hold a quarter of the batch's nodes: an idle world
+        costs its share of every launch on the CPU (on a GPU, its threads), and rebuilding the
+        batch costs a host copy of the states of those that go on."""
+        idle = [w for w, k in enumerate(self.members) if k not in pending]
+        if not idle or not pending:
+            return
+        s = self.model.starts
+        idle_nodes = sum(int(s.node[w + 1] - s.node[w]) for w in idle)
+        if 4 * idle_nodes >= self.model.n_nodes:
+            self._without(None, pending)
 
     def _idle(self, k: int) -> None:
         """A member that has ended: its walls stop and its servos let go, so that it idles
