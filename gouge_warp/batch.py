@@ -338,6 +338,9 @@ def batch_state(batch_model, states):
             arrays = [getattr(owner_of(s), f.name).numpy() for s in states]
             if f.name == "cell_items":
                 values = _join_cells(b, states, arrays)
+            elif f.name == "rebuild_count":
+                # each world's rebuilds so far: its status word's (a restored member's own count)
+                values = np.array([int(s.status.numpy()[StatusEntry.REBUILDS]) for s in states], dtype=np.int32)
             elif f.length == "n_worlds":
                 values = np.concatenate(arrays)
             elif f.name in ("event_bond", "event_step", "event_mode", "event_count"):
@@ -346,9 +349,6 @@ def batch_state(batch_model, states):
                 if any(int(a[StatusEntry.FLAGS]) for a in arrays):
                     raise ValueError("a batch starts from members without status flags")
                 values = np.max(np.stack(arrays), axis=0)  # (counters and high-water marks: the largest)
-            elif f.name == "rebuild_count":
-                # each world's rebuilds so far: its status word's (a restored member's own count)
-                values = np.array([int(s.status.numpy()[StatusEntry.REBUILDS]) for s in states], dtype=np.int32)
             elif f.length in ("one", "status_size"):
                 if any(np.any(a != arrays[0]) for a in arrays):
                     raise ValueError(f"the members of a batch must start alike in {f.name} (the same step)")
