@@ -117,12 +117,7 @@ def batch_models(models) -> "Model":
             v = np.concatenate([a[:-1] + b.starts.node[k] for k, a in enumerate(arrays)] + [[b.n_nodes]])
             b.body_node_start_np = v.astype(arrays[0].dtype)
             continue
-        rows = "bond" if t.name.startswith("bond_") else None
-        parts = [np.asarray(a)[: m.n_bonds] if rows else np.asarray(a) for m, a in zip(models, arrays)]
-        what = _INDEX_OF.get(t.name)
-        if what is not None:
-            parts = [np.where(p >= 0, p + getattr(b.starts, what)[k], p).astype(p.dtype) for k, p in enumerate(parts)]
-        setattr(b, t.name + "_np", np.concatenate(parts) if parts else parts)
+        setattr(b, t.name + "_np", joined(t.name, arrays, "bond" if t.name.startswith("bond_") else None))
     b.bond_pairs_np = np.zeros((0, 2), dtype=np.int64)  # (each world's own pairs are on its member)
     b.bonds_missing = np.zeros((0, 2), dtype=np.int64)
     b.body_initial_bonds_np = np.concatenate([m.body_initial_bonds_np for m in models])
@@ -188,6 +183,8 @@ class WorldState:
         from .state import FIELDS as STATE_FIELDS
 
         for f in STATE_FIELDS:
+            if f.name.startswith("event_"):
+                continue  # (the shared log holds every world's events: see breakage_events)
             setattr(self, f.name, self._view(state, f))
         for f in CONTACT_FIELDS:
             if f.name == "cell_items":
@@ -202,8 +199,6 @@ class WorldState:
         if f.length == "n_worlds":
             return _View(self.batch, array, k, k + 1)
         if f.length in ("one", "status_size") or rows is None:
-            if f.name.startswith("event_"):
-                return _View(self.batch, array, 0, array.shape[0])  # (filtered in breakage_events)
             return _View(self.batch, array, 0, array.shape[0])
         starts = getattr(s, rows)
         lo, hi = int(starts[k]), int(starts[k + 1])
