@@ -192,7 +192,7 @@ def build(precision: str, periodic: bool):
                         bond_intact[bond] = 0
                         log_break(log, bond, int(BreakMode.LOST), step, status)
 
-    @wp.kernel(module="unique")
+    @wp.kernel(module="unique", enable_backward=False)
     def narrowphase(
         contour: S.Contour,
         bodies: S.Bodies,
