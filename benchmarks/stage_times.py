@@ -41,9 +41,10 @@ def main() -> int:
         sim = Simulator(model, dt_safety=0.5, check_interval=500)
         state, control = model.state(), model.control()
         sim.run(state, control, 1000)
+        dt = sim._dt_array(sim.dt)  # the kernels read each world's step from a device array
         stages = {"broadphase": broadphase.launch(model, state, True), "narrowphase": narrowphase.launch(model, state, True),
-                  "law": contact_law.launch(model, state, sim.dt, True),
-                  "integrate": integrate.launch(model, state, control, sim.dt, True)}
+                  "law": contact_law.launch(model, state, dt, True),
+                  "integrate": integrate.launch(model, state, control, dt, True)}
         times = {}
         for name, cmds in stages.items():
             wp.synchronize_device(model.device)
