@@ -18,11 +18,15 @@ critical time steps (the model's dt_crit, whatever dt_safety is), and c is ``ser
 times the critical damping against K. Against the softer real gouge the block is then
 over-damped: it tracks without ringing. The damper acts on the departure from the slow mean
 velocity, not on the velocity itself: a plain damper resists a block that must keep rising on a
-dilating gouge and biases sigma_N by c v / L (small preset: RMS error 8.2 % with it, 4.8 % now).
-The tracking error is recorded and summarised (RMS and max over the shear phase).
+dilating gouge and biases sigma_N by c v / L (small preset: RMS error 8.2 % with it, 4.8 % then).
+The block's period was 100 dt_crit until the stresses became record means: at 100 a layer that
+collapses suddenly leaves the heavy block behind (small preset, seed 1: 7.5 % RMS, the stress
+28 MPa short, then 31 MPa over), at 25 it follows (0.6 %). The tracking error is recorded and
+summarised (RMS and max over the shear phase).
 
 Friction mu = tau / sigma_N with tau the shear reaction on the top block over L and sigma_N the
-measured normal stress; compaction is the loss of layer thickness since the start of shear over
+measured normal stress, both means over the record's steps (one step's reaction rings with the
+contacts' vibration); compaction is the loss of layer thickness since the start of shear over
 that thickness; the inertial number I = gamma_dot d50 sqrt(rho / sigma_N), gamma_dot = V3 / h, for
 the mean free thickness h and for the gap between the tooth tips (where shear localises).
 """
@@ -62,8 +66,10 @@ class ShearScene(Scene):
         Param("hold_window", 1e-5, "s", 0, None, "window of the steady-compaction test"),
         Param("hold_tolerance", 1e-4, "-", 0, 1, "relative thickness change allowed over one window"),
         Param("max_hold_time", 2e-4, "s", 0, None, "longest hold"),
-        Param("servo_period", 100.0, "dt_crit", 10, None, "servo block period against its face stiffness, in "
-              "critical time steps (not in steps: the servo must not change with dt_safety)"),
+        Param("servo_period", 25.0, "dt_crit", 10, None, "servo block period against its face stiffness, in "
+              "critical time steps (not in steps: the servo must not change with dt_safety); a lighter block "
+              "follows a collapsing layer sooner (small preset, 4 seeds: RMS error <= 0.6 % at 25, up to 7.5 % "
+              "at 100)"),
         Param("servo_damping", 0.2, "-", 0, 10, "servo damping, fraction of critical against the face stiffness",
               low_open=False),
         Param("servo_follow", 20.0, "servo periods", 0, None, "the damper acts on the block's velocity relative "
@@ -213,7 +219,8 @@ class ShearScene(Scene):
         self.t_phase += dt_chunk
         if self.phase == "shear":
             self.disp += c["shear_velocity"] * dt_chunk
-        f = self.state.body_f_last.numpy()
+        f = self.state.mean_force()
+        self.state.reset_mean_force()
         self.sigma = float(f[self.top, 1]) / self.L
         self.tau = -float(f[self.top, 0]) / self.L
         self.h = h = self.thickness()

@@ -61,6 +61,46 @@ def test_block_slider_friction_is_mu_and_servo_holds(tmp_path, device):
     assert err.max() < 0.1
 
 
+class ProbeScene(BlockScene):
+    """The block slider stepped one step at a time, its top reaction read after every step."""
+
+    def start(self):
+        super().start()
+        self.probe, self.pairs = [], []
+        step = self.sim.step
+
+        def run(state, control, n, dt=None):
+            for _ in range(n):
+                step(state, control, dt)
+                self.probe.append(state.body_f_last.numpy()[self.top].astype(np.float64))
+
+        self.sim.run = run
+
+    def measure(self):
+        steps = np.array(self.probe)
+        super().measure()
+        self.pairs.append((self.sigma, self.tau, steps[:, 1].mean() / self.L, -steps[:, 0].mean() / self.L,
+                           steps[-1, 1] / self.L))
+        self.probe = []
+
+
+def test_stresses_are_the_mean_over_the_record(tmp_path, device):
+    """sigma_N and tau of a record are the means of the top block's reaction over the record's
+    steps (as the oedometer's wall stress), not the last step's: one step's reaction rings with the
+    contacts' vibration."""
+    cfg = BlockScene.configure("reference", None, SLIDER | {"device": device, "shear_displacement": 1e-6})
+    scene = ProbeScene(cfg)
+    run_scene(scene, tmp_path / "probe", progress=False)
+    sigma, tau, sigma_mean, tau_mean, sigma_last = np.array(scene.pairs).T
+    assert len(sigma) > 10
+    scale = SLIDER["normal_stress"]
+    np.testing.assert_allclose(sigma, sigma_mean, rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(tau, tau_mean, rtol=0, atol=1e-9 * scale)
+    # the two differ on this case, so the check above tells them apart
+    loaded = sigma_mean > 0.1 * scale
+    assert np.abs(sigma_last - sigma_mean)[loaded].max() > 1e-6 * scale
+
+
 def test_half_period_shift_gives_the_same_friction(tmp_path):
     _, _, a = run_block(tmp_path, "cpu", "a")
     _, _, b = run_block(tmp_path, "cpu", "b", shift=0.5 * L)
