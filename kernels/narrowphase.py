@@ -223,24 +223,34 @@ def build(precision: str, periodic: bool):
         cell = cell_of(ca + arm_a - layout.origin, layout)
         capacity = grid.capacity
         n_items = wp.min(grid.cell_count[cell], capacity)
+        # the arrays the item loop reads, as locals: on the CPU an array read through a struct
+        # argument inside a loop costs more than one through a local (as in contact_law)
+        cell_items = grid.cell_items
+        node_body = contour.node_body
+        node_next = contour.node_next
+        kinematic = bodies.kinematic
+        offset = frames.offset
+        cand_score = cand.score
+        cand_segment = cand.segment
         n_found = int(0)
         overflow = int(0)
         # What the history says about a partner, and whether the partner is out of reach,
         # depend on the partner only: a cell lists a body's segments one after another, so both
         # are decided once per run of the same body.
         known_b = int(-1)
+        qb = qa  # the partner's pose, read once per run of its segments
         floor = scalar(0.0)
         own_segment = int(-1)
         out_of_reach = int(0)
         for j in range(n_items):
-            seg = grid.cell_items[cell * capacity + j]
-            b = contour.node_body[seg]
+            seg = cell_items[cell * capacity + j]
+            b = node_body[seg]
             if b == a:
                 continue
-            if kin_a != 0 and bodies.kinematic[b] != 0:
+            if kin_a != 0 and kinematic[b] != 0:
                 continue
-            qb = body_q[b]
             if b != known_b:
+                qb = body_q[b]
                 floor, own_segment = known_partner(history.partner, history.gap, history.bond, bonds.intact,
                                                    bonds.segment, base, b, slots, det.new_contact_limit,
                                                    det.penetration_limit)
@@ -248,12 +258,19 @@ def build(precision: str, periodic: bool):
                 out_of_reach = beyond_reach(qa, qb, arm_a, bodies.radius[b], floor, own_segment, det)
             if out_of_reach != 0:
                 continue
+            # An intact bond stays on the segment it was made on: at a vertex where three
+            # subgrains meet, B's other edge through the same point is nearer in |gap| as soon
+            # as the face is loaded, and the bond would jump there (softer, sheared, weaker).
+            # (Tested before any projection: B's other segments cost nothing.)
+            if own_segment >= 0:
+                if seg != own_segment:
+                    continue
             # Relative coordinates first (float64 centroid difference), then the small offsets:
             # gaps of 1e-9 m stay resolved at mm distances from the origin.
-            d0 = vec2(qb[0] - qa[0], qb[1] - qa[1]) + frames.offset[seg] - arm_a
+            d0 = vec2(qb[0] - qa[0], qb[1] - qa[1]) + offset[seg] - arm_a
             if wp.static(periodic):
                 d0 = vec2(d0[0] - det.period * wp.round(d0[0] / det.period), d0[1])
-            edge = frames.offset[contour.node_next[seg]] - frames.offset[seg]
+            edge = offset[node_next[seg]] - offset[seg]
             len2 = wp.dot(edge, edge)
             t = -wp.dot(d0, edge) / len2
             # A node sitting on a vertex of B (shared vertices of a tessellated grain) must not
@@ -261,12 +278,7 @@ def build(precision: str, periodic: bool):
             # end of B's edge: the first tangential micro-slip would take it off the edge and
             # break the bond for nothing, so bonded partners are projected on the edge's line.
             tol = scalar(PROJECTION_TOLERANCE)
-            # An intact bond stays on the segment it was made on: at a vertex where three
-            # subgrains meet, B's other edge through the same point is nearer in |gap| as soon
-            # as the face is loaded, and the bond would jump there (softer, sheared, weaker).
             if own_segment >= 0:
-                if seg != own_segment:
-                    continue
                 tol = scalar(BONDED_PROJECTION_TOLERANCE)
             if t < -tol or t > scalar(1.0) + tol:
                 continue
@@ -287,20 +299,20 @@ def build(precision: str, periodic: bool):
             if gap < floor:
                 continue
             score = wp.abs(gap) + det.tie_eps * seg_len * (scalar(1.0) + facing)
-            slot, n_found = open_slot(cand.partner, cand.score, base, b, n_found, score, slots)
+            slot, n_found = open_slot(cand.partner, cand_score, base, b, n_found, score, slots)
             if slot < 0:
                 overflow = overflow + 1
             if slot >= 0:
                 # an exact tie goes to the lower segment id: the cell's order (atomics on CUDA)
                 # must not choose the contact
-                best = cand.score[base + slot]
-                if score < best or (score == best and seg < cand.segment[base + slot]):
-                    cand.score[base + slot] = score
-                    cand.segment[base + slot] = seg
+                best = cand_score[base + slot]
+                if score < best or (score == best and seg < cand_segment[base + slot]):
+                    cand_score[base + slot] = score
+                    cand_segment[base + slot] = seg
                     cand.gap[base + slot] = gap
                     cand.normal[base + slot] = nrm
                     # the contact point on B, relative to B's centroid
-                    cand.arm_b[base + slot] = frames.offset[seg] + t * edge
+                    cand.arm_b[base + slot] = offset[seg] + t * edge
                     # the projection's distance along S from its first node (m): a bond's
                     # tangential gap is its change since the bond was made
                     cand.xi[base + slot] = t * seg_len

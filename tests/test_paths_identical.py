@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-OLD_PATH = "7660fd1"  # the wedge (conservative-law issue); before it 5556eb9, the last pre-refactor commit
+OLD_PATH = "bf8d8a5"  # the shear's record-mean stresses and lighter servo; before it 7660fd1 (the wedge), 5556eb9 (pre-refactor)
 
 
 def _have_commit(sha: str) -> bool:
