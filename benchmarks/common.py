@@ -79,3 +79,38 @@ def hexagon_packing(builder_cls, n: int, r: float, seed: int = 0, periodic: bool
         b.add_wall(np.array([[width, 0], [width + t, 0], [width + t, height], [width, height]]), name="right")
     b.set_domain(x0 - t, -2 * t, x0 + span + t, height + 2 * t)
     return b, height
+
+
+def stage_scene(scene: str, n: int = 1000, preset: str | None = None, device: str = "cpu"):
+    """The case that the stage benchmarks replay: "packing", throughput.py's hexagons (n bodies,
+    unbonded, pressed by a wall), or "brazilian", the disc as its scene builds it (bonded; the
+    platens not yet loading it). Returns (model, sim, state, control), not yet stepped."""
+    from gouge_warp.laws import ContactLaw
+    from gouge_warp.model import ModelBuilder
+    from gouge_warp.simulator import Simulator
+
+    if scene == "packing":
+        from throughput import R
+
+        builder, _ = hexagon_packing(ModelBuilder, n, R, seed=1, periodic=False, wall_speed=2.0)
+        model = builder.finalize(ContactLaw(k_n=1e15, k_t=1e15, mu_p=0.5, gamma=0.3), device=device)
+        sim = Simulator(model, dt_safety=0.5, check_interval=500)
+        return model, sim, model.state(), model.control()
+    from gouge_warp.scenarios.brazilian import BrazilianScene
+    from gouge_warp.scenarios.runner import Runner
+
+    s = BrazilianScene(BrazilianScene.configure(preset, None, {"device": device, "vtk": False}))
+    Runner(s, progress=False).build()
+    return s.model, s.sim, s.state, s.control
+
+
+def stage_commands(model, sim, state, control) -> dict:
+    """Each stage's recorded launches of one step, by stage name (replayed by the stage
+    benchmarks). The kernels of the batched worlds read dt from the Simulator's device array;
+    older trees (compared through PYTHONPATH) take the float."""
+    from gouge_warp.kernels import broadphase, contact_law, integrate, narrowphase
+
+    dt = sim._dt_array(sim.dt) if hasattr(sim, "_dt_array") else sim.dt
+    return {"broadphase": broadphase.launch(model, state, True), "narrowphase": narrowphase.launch(model, state, True),
+            "law": contact_law.launch(model, state, dt, True),
+            "integrate": integrate.launch(model, state, control, dt, True)}

@@ -35,37 +35,13 @@ def _inner(args) -> int:
     sys.path.insert(0, str(HERE))
     import warp as wp
 
-    from common import hexagon_packing
-    from throughput import R
-
-    from gouge_warp.kernels import broadphase, contact_law, integrate, narrowphase
-    from gouge_warp.laws import ContactLaw
-    from gouge_warp.model import ModelBuilder
-    from gouge_warp.simulator import Simulator
+    from common import stage_commands, stage_scene
 
     wp.config.quiet = True
-    if args.scene == "packing":
-        builder, _ = hexagon_packing(ModelBuilder, args.n, R, seed=1, periodic=False, wall_speed=2.0)
-        model = builder.finalize(ContactLaw(k_n=1e15, k_t=1e15, mu_p=0.5, gamma=0.3), device="cpu")
-        sim = Simulator(model, dt_safety=0.5, check_interval=500)
-        state, control = model.state(), model.control()
-    else:  # the main job's disc: a bonded grain between platens (the scene's own build)
-        from gouge_warp.scenarios.brazilian import BrazilianScene
-        from gouge_warp.scenarios.runner import Runner
-
-        scene = BrazilianScene(BrazilianScene.configure(args.preset, None, {"device": "cpu", "vtk": False}))
-        Runner(scene, progress=False).build()
-        model, sim, state, control = scene.model, scene.sim, scene.state, scene.control
-        args.n = model.n_bodies
+    model, sim, state, control = stage_scene(args.scene, args.n, args.preset)
+    args.n = model.n_bodies
     sim.run(state, control, args.steps)
-    dt = sim.dt
-    if hasattr(sim, "_dt_array"):  # the batched-world kernels read dt from a device array
-        dt = sim._dt_array(sim.dt)
-    stages = {"broadphase": broadphase.launch(model, state, True),
-              "narrowphase": narrowphase.launch(model, state, True),
-              "law": contact_law.launch(model, state, dt, True),
-              "integrate": integrate.launch(model, state, control, dt, True)}
-    out = {}
+    stages = stage_commands(model, sim, state, control)
     for name, cmds in stages.items():
         for cmd in cmds:  # once uncounted (first-call costs)
             cmd.launch()
@@ -75,9 +51,7 @@ def _inner(args) -> int:
             for cmd in cmds:
                 cmd.launch()
         subprocess.run(["callgrind_control", "-i", "off", str(os.getpid())], check=True, capture_output=True)
-        dump = subprocess.run(["callgrind_control", "-d", name, str(os.getpid())], check=True,
-                              capture_output=True, text=True)
-        out[name] = dump.returncode
+        subprocess.run(["callgrind_control", "-d", name, str(os.getpid())], check=True, capture_output=True)
     Path(args.meta).write_text(json.dumps({"n": args.n, "n_nodes": model.n_nodes, "repeats": args.repeats,
                                            "stages": list(stages)}))
     return 0

@@ -20,7 +20,7 @@ import functools
 import warp as wp
 
 from .data import structs_for
-from .types import Status, StatusEntry, clamp_cell, types_for, wrap_cell
+from .types import KERNEL_OPTIONS, Status, StatusEntry, clamp_cell, types_for, wrap_cell
 
 
 @functools.cache
@@ -64,7 +64,7 @@ def build(precision: str, periodic: bool):
     Grid, _ = grid_struct(precision)
     scalar, vec2 = T.scalar, T.vec2
 
-    @wp.kernel(module="unique", enable_backward=False)
+    @wp.kernel(**KERNEL_OPTIONS)
     def grid_check(bodies: S.Bodies, body_q: wp.array(dtype=T.vec3), grid: Grid):
         """Raise the rebuild flag when a body has moved more than half the skin since the build."""
         b = wp.tid()
@@ -80,7 +80,7 @@ def build(precision: str, periodic: bool):
         if disp > layout.half_skin:
             grid.rebuild_flag[w] = 1
 
-    @wp.kernel(module="unique", enable_backward=False)
+    @wp.kernel(**KERNEL_OPTIONS)
     def grid_clear(bodies: S.Bodies, n_bodies: int, body_q: wp.array(dtype=T.vec3), grid: Grid):
         """On a rebuild of a world: empty its cells and remember its poses of this build."""
         i = wp.tid()
@@ -91,7 +91,7 @@ def build(precision: str, periodic: bool):
             if grid.rebuild_flag[bodies.world[i]] != 0:
                 grid.build_q[i] = body_q[i]
 
-    @wp.kernel(module="unique", enable_backward=False)
+    @wp.kernel(**KERNEL_OPTIONS)
     def grid_bin(contour: S.Contour, bodies: S.Bodies, body_q: wp.array(dtype=T.vec3), frames: S.NodeFrames,
                  grid: Grid, status: wp.array(dtype=wp.int32)):
         """On a rebuild of its world: list segment seg in every cell its inflated bounding box

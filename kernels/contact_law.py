@@ -37,7 +37,7 @@ import warp as wp
 
 from .data import log_break, structs_for
 from .narrowphase import candidates_struct
-from .types import BreakMode, Status, StatusEntry, types_for
+from .types import KERNEL_OPTIONS, BreakMode, Status, StatusEntry, types_for
 
 
 @functools.cache
@@ -209,7 +209,7 @@ def build(precision: str, bonded: bool):
         wp.atomic_add(body_f, a, vec3(force[0], force[1], arm_a[0] * force[1] - arm_a[1] * force[0]))
         wp.atomic_add(body_f, b, vec3(-force[0], -force[1], -(arm_b[0] * force[1] - arm_b[1] * force[0])))
 
-    @wp.kernel(module="unique", enable_backward=False)
+    @wp.kernel(**KERNEL_OPTIONS)
     def contact_law(
         contour: S.Contour,
         bodies: S.Bodies,

@@ -25,7 +25,7 @@ import warp as wp
 
 from .broadphase import grid_struct
 from .data import structs_for
-from .types import Status, StatusEntry, WallMode, types_for
+from .types import KERNEL_OPTIONS, Status, StatusEntry, WallMode, types_for
 
 
 @functools.cache
@@ -121,7 +121,7 @@ def build(precision: str, periodic: bool):
                 info.status[StatusEntry.BAD_BODY] = b
                 info.status[StatusEntry.BAD_STEP] = info.step_index[0]
 
-    @wp.kernel(module="unique", enable_backward=False)
+    @wp.kernel(**KERNEL_OPTIONS)
     def integrate(bodies: S.Bodies, motions: wp.array(dtype=Motion), dts: wp.array(dtype=scalar), drive: WallDrive,
                   body: S.BodyState, info: S.StepInfo):
         b = wp.tid()
@@ -152,7 +152,7 @@ def build(precision: str, periodic: bool):
         body.qd[b] = v
         flag_bad_body(b, q, v, kinematic, motion, dt, info)
 
-    @wp.kernel(module="unique", enable_backward=False)
+    @wp.kernel(**KERNEL_OPTIONS)
     def update_node_frames(contour: S.Contour, body_q: wp.array(dtype=vec3), frames: S.NodeFrames):
         """Each node's world offset from its centroid and its vertex normal, at the new poses."""
         i = wp.tid()
@@ -164,7 +164,7 @@ def build(precision: str, periodic: bool):
         nl = contour.node_normal_local[i]
         frames.normal[i] = vec2(c * nl[0] - s * nl[1], s * nl[0] + c * nl[1])
 
-    @wp.kernel(module="unique", enable_backward=False)
+    @wp.kernel(**KERNEL_OPTIONS)
     def finish_step(dts: wp.array(dtype=scalar), grid: Grid, info: S.StepInfo):
         """The step's housekeeping, one thread: count a step with a grid rebuild (of any
         world), lower the flags, advance the step counter and each world's clock."""

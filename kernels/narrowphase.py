@@ -22,7 +22,7 @@ import warp as wp
 
 from .broadphase import grid_struct
 from .data import log_break, structs_for
-from .types import BreakMode, Status, StatusEntry, clamp_cell, types_for, wrap_cell
+from .types import KERNEL_OPTIONS, BreakMode, Status, StatusEntry, clamp_cell, types_for, wrap_cell
 
 PROJECTION_TOLERANCE = 1e-6  # relative to the segment length
 BONDED_PROJECTION_TOLERANCE = 0.5  # for partners the node is bonded to (see find_partner_segment)
@@ -192,7 +192,7 @@ def build(precision: str, periodic: bool):
                         bond_intact[bond] = 0
                         log_break(log, bond, int(BreakMode.LOST), step, status)
 
-    @wp.kernel(module="unique", enable_backward=False)
+    @wp.kernel(**KERNEL_OPTIONS)
     def narrowphase(
         contour: S.Contour,
         bodies: S.Bodies,

@@ -18,6 +18,11 @@ import warp as wp
 
 PRECISIONS = ("float64", "float32")
 
+# Every kernel's decorator options. module="unique": each precision/variant build is its own
+# module, compiled on first use. enable_backward=False: nothing differentiates through the
+# simulator, and the adjoint code tripled the compile time of the law and the narrowphase.
+KERNEL_OPTIONS = dict(module="unique", enable_backward=False)
+
 
 class Status(enum.IntFlag):
     """Bits of the device-side status word (``status[StatusEntry.FLAGS]``); the host turns
