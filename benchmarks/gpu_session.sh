@@ -65,6 +65,7 @@ progress() {
 
 pack() {  # every run folder without its checkpoints, one archive each, and one of the logs
   for r in "$RUNS"/*/; do
+    [ -d "$r" ] || continue  # (no run folder: the glob itself)
     name=$(basename "$r")
     tar -czf "$OUT/$name.tgz" -C "$RUNS" --exclude=checkpoints "$name" 2>/dev/null
   done
@@ -170,30 +171,36 @@ case "${1:-main}" in
     done
     sleep 2; wait_until "${MAIN_END:-560}"
     progress; pack; pack_checkpoints ;;
-  check)
-    # a short lease: set up, the CUDA tests of this tree, a quick throughput; nothing in the background
+  check|tests|bench)
+    # a short lease: set up, the CUDA tests of this tree, a quick throughput; nothing in the
+    # background. `tests` stops after the tests and `bench` skips them (on a machine that may be
+    # taken back mid-call, two shorter calls each bring their results home).
     nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$LOGS/gpu.txt" 2>&1
     if ! PYTHONPATH=/tmp/gpusite python3 -c "import warp" 2>/dev/null; then
       setup > "$LOGS/setup.log" 2>&1 || { cat "$LOGS/setup.log"; exit 1; }
     fi
     install_tree && env_on
     echo "setup done at $(elapsed) s"
-    GOUGE_WARP_TEST_DEVICES=$DEV timeout $TESTS_T python3 -m pytest -q -p no:cacheprovider -k cuda tests/ \
-      > "$LOGS/tests.log" 2>&1
-    echo "tests rc=$? at $(elapsed) s"; tail -n 12 "$LOGS/tests.log"
-    timeout ${TP_T:-60} python3 benchmarks/throughput.py --device $DEV --n $TP_N --periodic no --steps 1000 \
-      --precision float64 --no-save > "$LOGS/throughput.log" 2>&1
-    echo "throughput rc=$? at $(elapsed) s"; grep "N=" "$LOGS/throughput.log"
-    # COHORT_N=20: a batched Brazilian cohort against one by one (benchmarks/cohort.py)
-    if [ -n "${COHORT_N:-}" ]; then
-      timeout ${COHORT_T:-150} python3 benchmarks/cohort.py --scene brazilian --preset tiny --n-worlds $COHORT_N \
-        --device $DEV ${COHORT_SET:-} > "$LOGS/cohort.log" 2>&1
-      echo "cohort rc=$? at $(elapsed) s"; tail -n 4 "$LOGS/cohort.log"
+    if [ "$1" != bench ]; then
+      GOUGE_WARP_TEST_DEVICES=$DEV timeout $TESTS_T python3 -m pytest -q -p no:cacheprovider -k cuda tests/ \
+        > "$LOGS/tests.log" 2>&1
+      echo "tests rc=$? at $(elapsed) s"; tail -n 12 "$LOGS/tests.log"
+    fi
+    if [ "$1" != tests ]; then
+      timeout ${TP_T:-60} python3 benchmarks/throughput.py --device $DEV --n $TP_N --periodic no --steps 1000 \
+        --precision float64 --no-save > "$LOGS/throughput.log" 2>&1
+      echo "throughput rc=$? at $(elapsed) s"; grep "N=" "$LOGS/throughput.log"
+      # COHORT_N=20: a batched Brazilian cohort against one by one (benchmarks/cohort.py)
+      if [ -n "${COHORT_N:-}" ]; then
+        timeout ${COHORT_T:-150} python3 benchmarks/cohort.py --scene brazilian --preset tiny --n-worlds $COHORT_N \
+          --device $DEV ${COHORT_SET:-} > "$LOGS/cohort.log" 2>&1
+        echo "cohort rc=$? at $(elapsed) s"; tail -n 4 "$LOGS/cohort.log"
+      fi
     fi
     pack ;;
   poll)
     cd /tmp/tree 2>/dev/null; env_on
     wait_until "${2:-560}"
     progress; pack ;;
-  *) echo "usage: gpu_session.sh main|refs|resume|check|poll [seconds]"; exit 2 ;;
+  *) echo "usage: gpu_session.sh main|refs|resume|check|tests|bench|poll [seconds]"; exit 2 ;;
 esac
