@@ -25,6 +25,8 @@ FIELDS = (
     Field("cell_items", "int32", "n_cell_items", "1", "segment ids, cell_capacity per cell"),
     Field("rebuild_flag", "int32", "n_worlds", "1", "1: rebuild the world's grid in this step (a fresh state builds it)",
           init=1),
+    Field("rebuild_any", "int32", "one", "1", "1: some world rebuilds its grid in this step (raised by the "
+          "broadphase check from the worlds' flags, lowered at the end of the step)", checkpoint=False),
     Field("rebuild_count", "int32", "n_worlds", "1", "grid rebuilds of each world in this State's life (a batch's "
           "per-world count; the status word's REBUILDS is the checkpointed one)", checkpoint=False),
     # committed history
@@ -76,7 +78,7 @@ class Contacts:
             self._data["grid"] = fill(
                 Grid(), layout=m.grid_layout, n_cells=m.n_cells, capacity=m.cell_capacity, cell_world=m.cell_world,
                 cell_count=self.cell_count, cell_items=self.cell_items, build_q=self.build_q,
-                rebuild_flag=self.rebuild_flag, rebuild_count=self.rebuild_count)
+                rebuild_flag=self.rebuild_flag, rebuild_any=self.rebuild_any, rebuild_count=self.rebuild_count)
         return self._data["grid"]
 
     def slots_data(self):

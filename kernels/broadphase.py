@@ -7,8 +7,9 @@ segments (walls, teeth) are inserted cell by cell along their box, so a wall cos
 proportion to its length and never makes the search quadratic.
 
 The grid is rebuilt when any body has moved (centroid shift plus radius times rotation) more
-than half the skin since the last build. The decision is taken on the device (a flag), so the
-step needs no host read and can be captured in a CUDA graph.
+than half the skin since the last build. The decision is taken on the device (a flag per world,
+and one "any world" flag that lets the clear and the binning return at once on the many steps
+without a rebuild), so the step needs no host read and can be captured in a CUDA graph.
 
 Cells store segment ids in fixed-capacity rows; a full row sets Status.CELL_OVERFLOW and the
 count keeps growing so the host can report the capacity that was needed.
@@ -52,6 +53,7 @@ def grid_struct(precision: str):
         cell_items: wp.array(dtype=wp.int32)  # the segments of cell c: [c * capacity, c * capacity + count)
         build_q: wp.array(dtype=vec3)  # body poses at the last build
         rebuild_flag: wp.array(dtype=wp.int32)  # per world, 1: rebuild that world's cells in this step
+        rebuild_any: wp.array(dtype=wp.int32)  # one element, 1: some world rebuilds in this step
         rebuild_count: wp.array(dtype=wp.int32)  # per world, its rebuilds (status[REBUILDS] counts steps with any)
 
     return Grid, GridLayout
@@ -79,11 +81,18 @@ def build(precision: str, periodic: bool):
         disp = wp.sqrt(dx * dx + dy * dy) + bodies.radius[b] * wp.abs(q[2] - q0[2])
         if disp > layout.half_skin:
             grid.rebuild_flag[w] = 1
+            grid.rebuild_any[0] = 1
+        elif grid.rebuild_flag[w] != 0:  # raised by a fresh or restored state (or a body before)
+            grid.rebuild_any[0] = 1
 
     @wp.kernel(**KERNEL_OPTIONS)
     def grid_clear(bodies: S.Bodies, n_bodies: int, body_q: wp.array(dtype=T.vec3), grid: Grid):
         """On a rebuild of a world: empty its cells and remember its poses of this build."""
         i = wp.tid()
+        # most steps rebuild nothing: one shared flag, read once, instead of each cell's world
+        # and that world's flag (which doubled the broadphase's cost on the CPU)
+        if grid.rebuild_any[0] == 0:
+            return
         if i < grid.n_cells:
             if grid.rebuild_flag[grid.cell_world[i]] != 0:
                 grid.cell_count[i] = 0
@@ -97,6 +106,8 @@ def build(precision: str, periodic: bool):
         """On a rebuild of its world: list segment seg in every cell its inflated bounding box
         covers (the world's own cells: worlds never share one)."""
         seg = wp.tid()
+        if grid.rebuild_any[0] == 0:
+            return
         b = contour.node_body[seg]
         w = bodies.world[b]
         if grid.rebuild_flag[w] == 0:

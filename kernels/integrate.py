@@ -176,6 +176,7 @@ def build(precision: str, periodic: bool):
             grid.rebuild_flag[w] = 0
             info.sim_time[w] = info.sim_time[w] + dts[w]
         info.status[StatusEntry.REBUILDS] = info.status[StatusEntry.REBUILDS] + rebuilt
+        grid.rebuild_any[0] = 0
         info.step_index[0] = info.step_index[0] + 1
 
     return integrate, update_node_frames, finish_step
