@@ -224,6 +224,32 @@ def build(precision: str, bonded: bool):
         info: S.StepInfo,
     ):
         i = wp.tid()
+        a = contour.node_body[i]
+        w = bodies.world[a]  # the node's world: its constants and its time step
+        slots = laws[w].slots
+        # Many nodes touch nothing (a loose packing's, a grain's in flight, a free surface's):
+        # such a node only empties the slots it had filled. An empty slot (partner -1) always
+        # holds the reset values below (the initial slots do, and only this kernel writes
+        # slots), so an empty one is left alone: nothing reads it but checkpoints.
+        found = int(0)
+        for k in range(slots):
+            if cand.partner[i * slots + k] >= 0:
+                found = 1
+        if found == 0:
+            zero0 = scalar(0.0)
+            for k in range(slots):
+                slot = i * slots + k
+                if history.partner[slot] < 0:
+                    continue
+                history.partner[slot] = -1
+                history.bond[slot] = -1
+                history.tangential[slot] = zero0
+                history.fn[slot] = zero0
+                history.ft[slot] = zero0
+                history.lc[slot] = zero0
+                history.gap[slot] = zero0
+                history.wedge[slot] = 0
+            return
         # the arrays of the slot loop as locals: on the CPU an array read through a struct
         # argument inside a loop costs more than one through a local (about 5 % of this kernel)
         cand_partner = cand.partner
@@ -254,11 +280,8 @@ def build(precision: str, bonded: bool):
         bonds_wedge = bonds.wedge
         bonds_intact = bonds.intact
         bodies_inv_mass = bodies.inv_mass
-        a = contour.node_body[i]
-        w = bodies.world[a]  # the node's world: its constants and its time step
         law = laws[w]
         dt = dts[w]
-        slots = law.slots
         ip = contour.node_prev[i]
         inx = contour.node_next[i]
         len_prev = seg_length[ip]
