@@ -224,32 +224,6 @@ def build(precision: str, bonded: bool):
         info: S.StepInfo,
     ):
         i = wp.tid()
-        a = contour.node_body[i]
-        w = bodies.world[a]  # the node's world: its constants and its time step
-        slots = laws[w].slots
-        # Many nodes touch nothing (a loose packing's, a grain's in flight, a free surface's):
-        # such a node only empties the slots it had filled. An empty slot (partner -1) always
-        # holds the reset values below (the initial slots do, and only this kernel writes
-        # slots), so an empty one is left alone: nothing reads it but checkpoints.
-        found = int(0)
-        for k in range(slots):
-            if cand.partner[i * slots + k] >= 0:
-                found = 1
-        if found == 0:
-            zero0 = scalar(0.0)
-            for k in range(slots):
-                slot = i * slots + k
-                if history.partner[slot] < 0:
-                    continue
-                history.partner[slot] = -1
-                history.bond[slot] = -1
-                history.tangential[slot] = zero0
-                history.fn[slot] = zero0
-                history.ft[slot] = zero0
-                history.lc[slot] = zero0
-                history.gap[slot] = zero0
-                history.wedge[slot] = 0
-            return
         # the arrays of the slot loop as locals: on the CPU an array read through a struct
         # argument inside a loop costs more than one through a local (about 5 % of this kernel)
         cand_partner = cand.partner
@@ -280,8 +254,11 @@ def build(precision: str, bonded: bool):
         bonds_wedge = bonds.wedge
         bonds_intact = bonds.intact
         bodies_inv_mass = bodies.inv_mass
+        a = contour.node_body[i]
+        w = bodies.world[a]  # the node's world: its constants and its time step
         law = laws[w]
         dt = dts[w]
+        slots = law.slots
         ip = contour.node_prev[i]
         inx = contour.node_next[i]
         len_prev = seg_length[ip]
@@ -292,8 +269,14 @@ def build(precision: str, bonded: bool):
         for k in range(slots):
             slot = i * slots + k
             b = cand_partner[slot]
-            history_partner[slot] = b
             if b < 0:  # an empty slot
+                # An empty slot (partner -1) always holds these reset values (the initial slots
+                # do, and only this loop writes slots), so one that was empty already is left
+                # alone: most slots of a loose packing stay empty, and the stores were most of
+                # the law's cost there.
+                if history_partner[slot] < 0:
+                    continue
+                history_partner[slot] = -1
                 history_bond[slot] = -1
                 history_tangential[slot] = zero
                 history_fn[slot] = zero
@@ -302,6 +285,7 @@ def build(precision: str, bonded: bool):
                 history_gap[slot] = zero
                 history_wedge[slot] = 0
                 continue
+            history_partner[slot] = b
             lc_free, wedge = free_contact_length(cand_lc[slot], cand_wedge[slot], cand_partner, ip, inx, len_prev,
                                                  len_next, slots, b)
             lc = lc_free
