@@ -71,9 +71,14 @@ def test_each_world_of_a_batch_is_its_single_run(tmp_path, name, device):
                 assert np.array_equal(ca[key], cb[key]), (name, k, key)
         else:
             # CUDA: the order of the atomics differs between any two runs; the curves agree closely
+            # (a column may be NaN where it is undefined, e.g. the inertial number before the
+            # shear: NaN must sit in the same records, and never passes a tolerance)
             for col in a.dtype.names:
-                scale = np.abs(b[col]).max() + 1e-30
-                assert np.abs(a[col] - b[col]).max() <= 1e-3 * scale, (name, k, col)
+                nan_a, nan_b = np.isnan(a[col]), np.isnan(b[col])
+                assert np.array_equal(nan_a, nan_b), (name, k, col, "NaN in other records")
+                fa, fb = a[col][~nan_a], b[col][~nan_b]
+                scale = np.abs(fb).max(initial=0.0) + 1e-30
+                assert np.abs(fa - fb).max(initial=0.0) <= 1e-3 * scale, (name, k, col)
     if len({m.get("seed") for m in members}) > 1:  # different samples: different runs
         assert (outs[0] / "series.csv").read_text() != (outs[1] / "series.csv").read_text()
 

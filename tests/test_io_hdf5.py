@@ -104,6 +104,26 @@ def test_reopen_drops_what_came_after_the_checkpoint(tmp_path):
         assert f["events/breakage/time"].shape[0] == n_events_before_25
 
 
+def test_reopen_of_a_file_another_process_writes_says_so(tmp_path):
+    """A resume while the run is still writing its file (a run that outlived the call that
+    started it) must say that, not that the run was killed mid-write."""
+    import subprocess
+    import sys
+
+    path = tmp_path / "run.h5"
+    _record(path, n_samples=2, steps_per_sample=25)
+    holder = subprocess.Popen([sys.executable, "-c", "import h5py, sys, time; f = h5py.File(sys.argv[1], 'a'); "
+                               "print('open', flush=True); time.sleep(60)", str(path)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "open"
+        with pytest.raises(OSError, match="open for writing in another process"):
+            RunFile.reopen(path, step=25)
+    finally:
+        holder.kill()
+        holder.wait()
+    RunFile.reopen(path, step=25).close()  # free again: it opens
+
+
 def test_model_without_bonds(tmp_path):
     from scenes import make, random_packing
 

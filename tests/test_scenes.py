@@ -100,6 +100,10 @@ def test_bad_input_resume_refuses_physics_overrides(tmp_path):
 
 
 def test_resume_may_move_the_run_to_another_device(tmp_path, device):
+    import warp as wp
+
+    if not wp.is_cpu_available():  # (the staged Warp of the GPU machine has no CPU compiler)
+        pytest.skip("this Warp has no CPU backend (LLVM not loaded): the run cannot start on the CPU")
     cut = tmp_path / "cut"
     run_scene(micro(max_wall_time_s=1e-6, device="cpu"), cut, progress=False)
     assert resume_run(cut, progress=False, overrides={"device": device, "max_wall_time_s": None}) == 0

@@ -159,6 +159,11 @@ class RunFile:
         try:
             f = h5py.File(path, "a")
         except OSError as e:
+            if "unable to lock file" in str(e):
+                # (HDF5 locks a file it writes: the run, or another resume of it, is still going;
+                # seen on a GPU machine where a run outlived the call that started it)
+                raise OSError(f"{path} is open for writing in another process: the run (or another resume of "
+                              f"it) is still going. Wait for it to stop, or stop it, then resume") from None
             raise OSError(f"{path} cannot be opened ({e}); the run was probably killed while writing it. Move it "
                           f"aside to continue the run with a new run file (series before the resume are then "
                           f"only in the old one)") from None
