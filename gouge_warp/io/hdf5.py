@@ -76,7 +76,10 @@ class _Element:
     def create(cls, parent: h5py.Group, name: str, sample_shape: tuple, dtype, unit: str,
                compress: bool = False) -> "_Element":
         g = parent.create_group(name)
-        rows = max(1, min(1024, 2**20 // max(1, int(np.prod(sample_shape, dtype=np.int64)) * 8)))
+        # Chunks of about 64 KiB: a snapshot appends one row and the file is flushed after it, so
+        # every append recompresses the whole chunk it lands in (1 MiB chunks made a snapshot of a
+        # 36-body disc cost 0.2 s, more than the 100 records between two snapshots)
+        rows = max(1, min(1024, 2**16 // max(1, int(np.prod(sample_shape, dtype=np.int64)) * 8)))
         g.create_dataset("step", (0,), maxshape=(None,), dtype=np.int64, chunks=(1024,))
         t = g.create_dataset("time", (0,), maxshape=(None,), dtype=np.float64, chunks=(1024,))
         t.attrs["unit"] = "s"
