@@ -7,7 +7,8 @@
 # or, for the reference runs alone: REFS="shear oedometer" REF_WALL=540 ... gpu_session.sh refs
 # (SCENE:TAG runs a second case of a scene into TAG-reference; SET_TAG="--set key=value ..." adds
 # settings to that run),
-# then ... gpu_session.sh resume (same warm machine) to continue them. Costs measured on an H100
+# then ... gpu_session.sh resume (same warm machine) to continue them. A partial run of an earlier
+# session: call `stage-runs` (carry .gpu/runs), then CONTINUE="shear" ... gpu_session.sh continue. Costs measured on an H100
 # (old law, RESULTS.md): shear reference ~15 min, oedometer ~4 min, Brazilian at 1 mm/s ~14 min,
 # each alone; with 30 device minutes a lease holds the shear and the oedometer (refs, then one
 # resume), the Brazilian in the next. A later session resumes a run from its packed folder and
@@ -198,9 +199,36 @@ case "${1:-main}" in
       fi
     fi
     pack ;;
+  stage-runs)
+    # carry .gpu/runs (the newest checkpoint and run file of each partial reference run, kept out
+    # of git): park them for `continue` (the tree and Warp's parts leave no room beside them)
+    mkdir -p /tmp/carry && cp .gpu/runs/* /tmp/carry/ && ls -la /tmp/carry ;;
+  continue)
+    # CONTINUE="shear": each partial reference run of an earlier session, rebuilt from its folder
+    # in docs/results/NAME-reference-gpu-partial plus the checkpoint and run file that stage-runs
+    # parked, resumed with max_wall_time_s = REF_WALL in the background; then like resume.
+    # (A checkpoint resumes only where the sample regenerates bit for bit: the GPU machine's own
+    # numpy, not this development machine's, see RESULTS.md.)
+    if ! PYTHONPATH=/tmp/gpusite python3 -c "import warp" 2>/dev/null; then
+      setup > "$LOGS/setup.log" 2>&1 || { cat "$LOGS/setup.log"; exit 1; }
+    fi
+    install_tree && env_on
+    for name in ${CONTINUE:-shear}; do
+      r="$RUNS/$name-reference"
+      if [ ! -d "$r/checkpoints" ]; then
+        mkdir -p "$r" && cp docs/results/$name-reference-gpu-partial/* "$r/" \
+          && tar -xzf /tmp/carry/$name-reference-checkpoint.tgz -C "$RUNS" \
+          && cp /tmp/carry/$name-reference-run.h5 "$r/run.h5" && chmod -R u+w "$r" || { echo "no staged $name run"; continue; }
+      fi
+      pgrep -f "gouge_warp (run|resume) .*$name-reference" >/dev/null && continue  # still going
+      setsid nohup bash -c "python3 -m gouge_warp resume $r --set max_wall_time_s=$REF_WALL --quiet \
+        >> $r.out 2>&1" < /dev/null > /dev/null 2>&1 &
+    done
+    sleep 2; wait_until "${MAIN_END:-560}"
+    progress; pack; pack_checkpoints ;;
   poll)
     cd /tmp/tree 2>/dev/null; env_on
     wait_until "${2:-560}"
     progress; pack ;;
-  *) echo "usage: gpu_session.sh main|refs|resume|check|tests|bench|poll [seconds]"; exit 2 ;;
+  *) echo "usage: gpu_session.sh main|refs|resume|check|tests|bench|stage-runs|continue|poll [seconds]"; exit 2 ;;
 esac
