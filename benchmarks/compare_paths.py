@@ -115,6 +115,8 @@ def compare(a: Path, b: Path) -> list[str]:
             continue
         da, db = datasets(pa), datasets(pb)
         for name in sorted(set(da) | set(db)):
+            if label == "checkpoint" and name.startswith("packing/") and name in db and name not in da:
+                continue  # a table the new path adds to the checkpoint's copy of the model: no state moved
             if name not in da or name not in db:
                 diffs.append(f"{label}:{name} only in {'new' if name in db else 'old'}")
             elif not same(da[name], db[name]):

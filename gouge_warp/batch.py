@@ -117,6 +117,11 @@ def batch_models(models) -> "Model":
             v = np.concatenate([a[:-1] + b.starts.node[k] for k, a in enumerate(arrays)] + [[b.n_nodes]])
             b.body_node_start_np = v.astype(arrays[0].dtype)
             continue
+        if t.name == "input_vertex_start":
+            off = np.concatenate([[0], np.cumsum([a[-1] for a in arrays])])
+            v = np.concatenate([a[:-1] + off[k] for k, a in enumerate(arrays)] + [[off[-1]]])
+            b.input_vertex_start_np = v.astype(arrays[0].dtype)
+            continue
         setattr(b, t.name + "_np", joined(t.name, arrays, "bond" if t.name.startswith("bond_") else None))
     b.bond_pairs_np = np.zeros((0, 2), dtype=np.int64)  # (each world's own pairs are on its member)
     b.bonds_missing = np.zeros((0, 2), dtype=np.int64)

@@ -228,6 +228,27 @@ class ModelBuilder:
         self.bodies.append(BodySpec(v, float(density), vel, True, -1, name, motion, periodic_span, open_edges))
         return idx
 
+    def use_vertices(self, vertices: np.ndarray, start: np.ndarray) -> None:
+        """Replace every body's polygon by the one a model built before was given (its
+        ``input_vertices`` and ``input_vertex_start`` tables, e.g. from a checkpoint): a resume
+        rebuilds exactly the model that wrote the checkpoint, even where this machine's numpy
+        regenerated the sample with other last bits. The bodies must be the same, in number and
+        in vertex count, and close to the stored ones (1e-6 of the sample's extent): anything
+        else is another sample, and raises."""
+        vertices, start = np.asarray(vertices, np.float64).reshape(-1, 2), np.asarray(start, np.int64)
+        if len(start) != len(self.bodies) + 1:
+            raise ValueError(f"the stored geometry has {len(start) - 1} bodies, this sample {len(self.bodies)}")
+        extent = float(np.ptp(vertices, axis=0).max()) if len(vertices) else 0.0
+        for k, s in enumerate(self.bodies):
+            v = vertices[start[k]:start[k + 1]]
+            if v.shape != s.vertices.shape:
+                raise ValueError(f"{s.name}: {len(v)} vertices stored, {len(s.vertices)} in this sample")
+            moved = float(np.abs(v - s.vertices).max(initial=0.0))
+            if not moved <= 1e-6 * extent:
+                raise ValueError(f"{s.name}: the stored polygon is {moved:.3g} m from this sample's (more than "
+                                 f"1e-6 of the extent, {extent:.3g} m): another sample, not round-off")
+            self.bodies[k] = replace(s, vertices=v.copy())
+
     def add_bonds(self, pairs) -> None:
         """Declare bonded pairs of dynamic bodies (i, j); contacts between them within gap_ini at
         the start become intact bonds."""
@@ -284,7 +305,7 @@ TABLES = (
     Table("node_local", "m", "contour nodes in the body frame (angle 0)", "node_local", "node_local", "geometry"),
     Table("body_node_start", "1", "nodes of body k: [start[k], start[k+1])", "body_node_start", "body_node_start",
           "geometry"),
-    Table("node_body", "1", "body of each node", fingerprint="geometry"),
+    Table("node_body", "1", "body of each node", packing="node_body", fingerprint="geometry"),
     Table("body_kinematic", "1", "1 for walls, 0 for free bodies", "body_kinematic", "body_kinematic", "geometry"),
     Table("body_grain", "1", "grain of each body (-1: walls and loose bodies)", "body_grain", "body_grain",
           "geometry"),
@@ -305,14 +326,21 @@ TABLES = (
     Table("bond_partner", "1", "partner body of each bond", packing="bond_partner", fingerprint="bonds"),
     Table("bond_gap0", "m", "reference gap of each bond", "bond_gap0", "bond_gap0", "bonds"),
     Table("bond_segment", "1", "partner segment (its first node) each bond was made on", "bond_segment",
+          packing="bond_segment", fingerprint="bonds"),
+    Table("bond_lc", "m", "contact length of each bond, fixed when it was made", "bond_lc", packing="bond_lc",
           fingerprint="bonds"),
-    Table("bond_lc", "m", "contact length of each bond, fixed when it was made", "bond_lc", fingerprint="bonds"),
     Table("bond_xi0", "m", "initial position of each bond's projection along its segment", "bond_xi0",
-          fingerprint="bonds"),
+          packing="bond_xi0", fingerprint="bonds"),
     Table("bond_wedge", "1", "the half of the node's segments the bond's length leaves out (1 previous, 2 next, "
           "0 none): a wedge penalty once the bond is broken", "bond_wedge"),
     Table("bond_body_a", "1", "body of the bond's node", "bond_body_a"),
     Table("bond_body_b", "1", "partner body of the bond", "bond_body_b"),
+    # The builder's own input, so that a resume on another machine (whose numpy may regenerate
+    # the sample with other last bits) can rebuild exactly this model (scenarios/runner.py)
+    Table("input_vertices", "m", "each body's polygon as given to the builder (world axes, angle 0), bodies "
+          "one after the other", packing="input_vertices"),
+    Table("input_vertex_start", "1", "vertices of body k: input_vertices[start[k]:start[k+1]]",
+          packing="input_vertex_start"),
 )
 
 # Device arrays of the Model (static during a run; never checkpointed: a run rebuilds its model
@@ -381,6 +409,8 @@ class Model:
         m.body_motion = [s.motion for s in b.bodies]
         m.body_grain_np = np.array([s.grain for s in b.bodies], dtype=np.int32)
         m.n_dynamic = int((kin == 0).sum())
+        m.input_vertices_np = np.concatenate([np.asarray(s.vertices, np.float64) for s in b.bodies]).reshape(-1, 2)
+        m.input_vertex_start_np = np.concatenate([[0], np.cumsum([len(s.vertices) for s in b.bodies])]).astype(np.int64)
 
         # mass properties and body-frame contours
         mass = np.zeros(m.n_bodies)

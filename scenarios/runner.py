@@ -45,9 +45,13 @@ class Runner:
         self._t_start = time.perf_counter()
 
     # -- build ------------------------------------------------------------------------------------
-    def build(self) -> None:
+    def build(self, cell_capacity: int | None = None, geometry: dict | None = None) -> None:
         """Sample, bodies and walls, the finalized Model, its simulator, state and control, then the
-        scene's start (controls, reference measures). Raises before any file exists."""
+        scene's start (controls, reference measures). Raises before any file exists.
+
+        cell_capacity: the grid's segments per cell (None: from the sample); a resume passes its
+        checkpoint's, whose grid it restores. geometry: the polygons a checkpoint stored (its
+        input_vertices and input_vertex_start), which replace the regenerated ones."""
         from gouge_warp.damage import DamageCounter
         from gouge_warp.laws import ContactLaw
         from gouge_warp.model import ContactOptions
@@ -58,9 +62,12 @@ class Runner:
         scene.sample = scene.make_sample()
         builder = scene.make_builder()
         scene.build(builder, scene.sample)
+        if geometry is not None:
+            builder.use_vertices(geometry["input_vertices"], geometry["input_vertex_start"])
         scene.law = ContactLaw(**c.law_dict())
         guard = scene.overlap_fraction if c["overlap_fraction"] is None else c["overlap_fraction"]
-        opts = ContactOptions(node_spacing=c["node_spacing"], skin=c["skin"], overlap_fraction=guard)
+        opts = ContactOptions(node_spacing=c["node_spacing"], skin=c["skin"], overlap_fraction=guard,
+                              cell_capacity=cell_capacity)
         scene.model = builder.finalize(scene.law, device=scene.device, precision=c["precision"], options=opts)
         overlaps = check_initial_overlaps(scene.model)
         if overlaps:
@@ -97,10 +104,18 @@ class Runner:
         scene = self.scene
         self._t_start = time.perf_counter()
         self._check_writers()
-        self.build()
         ckpt = load_checkpoint(ckpt_path)
+        # The grid is restored with the state, so it keeps the checkpoint's cell capacity: on another
+        # machine the regenerated sample may differ in its last bits, and the capacity (eight times
+        # the fullest cell at the start) with it. What round-off is left after the stored polygons
+        # (the finalize's own arithmetic on another numpy) is accepted, with a warning.
+        # The polygons come from the checkpoint where it has them (checkpoints since this commit),
+        # so the model is the one that wrote it, whatever this machine's numpy regenerates.
+        stored = ckpt["packing"]
+        geometry = stored if "input_vertices" in stored and "input_vertex_start" in stored else None
+        self.build(cell_capacity=int(ckpt["fingerprint"]["cell_capacity"]), geometry=geometry)
         scene.sim = type(scene.sim)(scene.model, dt=float(ckpt["dt"]), check_interval=scene.sim.check_interval)
-        extra = restore(scene.model, scene.state, scene.control, ckpt)
+        extra = restore(scene.model, scene.state, scene.control, ckpt, round_off=True)
         self.steps = extra.get("steps", self.steps)
         self.wall_time_before_s = extra.get("wall_time_before_s", self.wall_time_before_s)
         self.segments = extra.get("segments", self.segments) + 1

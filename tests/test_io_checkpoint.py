@@ -105,6 +105,28 @@ def test_checkpoint_for_another_model_is_refused(tmp_path):
         ck.restore(small, small.state(), small.control(), ck.load_checkpoint(path))
 
 
+@pytest.mark.parametrize("shift, accepted", [(1e-13, True), (1e-6, False)])
+def test_tables_that_differ_by_round_off_only_are_accepted_on_resume(tmp_path, shift, accepted):
+    """round_off=True (what a resume asks): a model whose geometry tables differ from the
+    checkpoint's by round-off (the finalize's arithmetic on another numpy) is restored, with a
+    warning; a larger difference is still refused, naming the table; without round_off, any
+    difference is refused."""
+    model, sim, state, control = bonded_scene("cpu")
+    path = ck.save_checkpoint(tmp_path / "c.h5", model, state, control, dt=sim.dt)
+    other, _, other_state, other_control = bonded_scene("cpu")
+    other.q0_np = other.q0_np * (1.0 + shift)
+    ckpt = ck.load_checkpoint(path)
+    with pytest.raises(ck.CheckpointMismatchError, match="geometry_sha256"):
+        ck.restore(other, other_state, other_control, ckpt)
+    if accepted:
+        with pytest.warns(UserWarning, match="round-off only"):
+            ck.restore(other, other_state, other_control, ckpt, round_off=True)
+        assert np.array_equal(other_state.body_q.numpy(), state.body_q.numpy())
+    else:
+        with pytest.raises(ck.CheckpointMismatchError, match="not round-off: q0 differs by"):
+            ck.restore(other, other_state, other_control, ckpt, round_off=True)
+
+
 def _two_checkpoints(tmp_path):
     model, sim, state, control = bonded_scene("cpu")
     paths = []

@@ -92,6 +92,45 @@ def test_wall_time_limit_stops_cleanly_and_resume_finishes(tmp_path):
     assert np.array_equal(a, b, equal_nan=True)
 
 
+def _jittered_add_body(monkeypatch, scale):
+    """As if this machine's numpy regenerated the sample with other last bits: every dynamic
+    polygon moves by ``scale`` of its size."""
+    from gouge_warp.model import ModelBuilder
+
+    original = ModelBuilder.add_body
+
+    def add_body(self, vertices, *a, **kw):
+        v = np.asarray(vertices, np.float64)
+        return original(self, v + scale * np.ptp(v, axis=0).max() * np.cos(np.arange(v.size)).reshape(v.shape),
+                        *a, **kw)
+
+    monkeypatch.setattr(ModelBuilder, "add_body", add_body)
+
+
+def test_resume_on_a_machine_that_regenerates_the_sample_differently(tmp_path, monkeypatch):
+    """A checkpoint stores the polygons its model was built from; a resume where the sample
+    regenerates with other last bits (another numpy: 2.8e-10 m on a 60 um disc was seen) builds
+    from the stored ones and continues exactly as the uninterrupted run. A sample that differs
+    by more than round-off is refused, naming the body."""
+    full = tmp_path / "full"
+    run_scene(micro(), full, progress=False)
+    cut = tmp_path / "cut"
+    run_scene(micro(max_wall_time_s=1e-6), cut, progress=False)
+    with monkeypatch.context() as m:
+        _jittered_add_body(m, 1e-11)
+        assert resume_run(cut, progress=False, overrides={"max_wall_time_s": None}) == 0
+    a = np.loadtxt(full / "series.csv", delimiter=",", skiprows=1)
+    b = np.loadtxt(cut / "series.csv", delimiter=",", skiprows=1)
+    assert np.array_equal(a, b, equal_nan=True)
+
+    other = tmp_path / "other"
+    run_scene(micro(max_wall_time_s=1e-6), other, progress=False)
+    with monkeypatch.context() as m:
+        _jittered_add_body(m, 1e-3)
+        with pytest.raises(ValueError, match=r"the stored polygon is .* another sample, not round-off"):
+            resume_run(other, progress=False, overrides={"max_wall_time_s": None})
+
+
 def test_bad_input_resume_refuses_physics_overrides(tmp_path):
     cut = tmp_path / "cut"
     run_scene(micro(max_wall_time_s=1e-6), cut, progress=False)

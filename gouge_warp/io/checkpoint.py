@@ -5,7 +5,9 @@ A checkpoint ``<run_dir>/checkpoints/ckpt_<step:09d>.h5`` holds:
   contact slots and bond flags, breakage log, broadphase grid, step counter and clock);
 - ``/control/<field>``: the wall drives (Control.FIELDS: wall_velocity, wall_mode, wall_force,
   wall_mass, wall_damping, wall_follow_time, as Control's ``*_np`` host arrays);
-- ``/packing/<table>``: the model's static tables (contours, bodies, bonds), for reference;
+- ``/packing/<table>``: the model's static tables (contours, bodies, bonds) and the polygons the
+  builder was given, from which a resume rebuilds the model (docs/output.md, "Resuming on
+  another machine");
 - attributes: ``dt`` (s), ``step``, ``time`` (s), ``extra_json`` (the scene's own state: phase,
   servo integrator, random generator, ... as JSON), ``fingerprint_json`` (counts and hashes of
   the model), ``code_version``, ``device``, ``created``, ``sha256`` (a checksum over every
@@ -85,14 +87,60 @@ def model_fingerprint(model) -> dict:
     )
 
 
-def check_fingerprint(model, ckpt: Mapping, source: str = "the checkpoint") -> None:
-    """Raise CheckpointMismatchError naming every count or table that differs."""
+# A model rebuilt on another machine (another numpy, another libm) may regenerate its sample
+# with different last bits: its tables then differ from the checkpoint's by round-off only.
+ROUND_OFF = 1e-9  # largest relative difference of a float table accepted as round-off
+
+
+def round_off_difference(model, packing: Mapping) -> tuple[float | None, str]:
+    """How far this model's fingerprinted tables are from those a checkpoint stored: the largest
+    relative difference of a float table (each relative to its largest magnitude), or None with
+    the reason when they are not the same up to round-off (an integer table differs, a shape
+    differs, or the checkpoint does not hold the table: checkpoints before 0.1's bond tables)."""
+    worst = 0.0
+    for t in TABLES:
+        if t.fingerprint is None:
+            continue
+        if t.packing is None or t.packing not in packing:
+            return None, f"the checkpoint does not store {t.name}"
+        a, b = np.asarray(model.table(t.name)), np.asarray(packing[t.packing])
+        if a.shape != b.shape:
+            return None, f"{t.name} has shape {b.shape} in the checkpoint, {a.shape} here"
+        if a.dtype.kind != "f" or b.dtype.kind != "f":
+            if not np.array_equal(a, b):
+                return None, f"{t.name} differs ({int((a != b).sum())} entries)"
+            continue
+        scale = float(np.abs(b).max(initial=0.0))
+        diff = float(np.abs(a - b).max(initial=0.0))
+        rel = diff / scale if scale > 0 else (0.0 if diff == 0 else math.inf)
+        if not rel <= ROUND_OFF:
+            return None, f"{t.name} differs by {rel:.3g} of its largest value (round-off allows {ROUND_OFF:g})"
+        worst = max(worst, rel)
+    return worst, ""
+
+
+def check_fingerprint(model, ckpt: Mapping, source: str = "the checkpoint", round_off: bool = False) -> None:
+    """Raise CheckpointMismatchError naming every count or table that differs.
+
+    round_off: accept a model whose geometry and bond tables differ from the checkpoint's by
+    round-off only (a resume on another machine regenerates the sample with its own numpy),
+    with a warning; the counts, the grid and the law must still match exactly."""
     mine, theirs = model_fingerprint(model), ckpt["fingerprint"]
     diff = [k for k in sorted(set(mine) | set(theirs)) if mine.get(k) != theirs.get(k)]
+    why = ""
+    if diff and round_off and set(diff) <= {"geometry_sha256", "bonds_sha256"}:
+        rel, why = round_off_difference(model, ckpt.get("packing", {}))
+        if rel is not None:
+            warnings.warn(f"{source}: this model's tables differ from the checkpoint's by round-off only (at most "
+                          f"{rel:.2g} relative): the sample regenerated with other last bits here (another numpy "
+                          f"or machine). Continuing; from here the run may part from an uninterrupted one as two "
+                          f"devices' runs do", UserWarning, stacklevel=2)
+            return
     if diff:
         parts = [f"{k}: {theirs.get(k)!r} in the checkpoint, {mine.get(k)!r} in this model" for k in diff]
         raise CheckpointMismatchError(
-            f"{source} was written for a different model ({'; '.join(parts)}). Resume with the same scene "
+            f"{source} was written for a different model ({'; '.join(parts)}"
+            + (f"; not round-off: {why}" if why else "") + "). Resume with the same scene "
             f"configuration (seed, geometry, contact law, options) that produced it.")
 
 
@@ -237,13 +285,14 @@ def load_checkpoint(path: str | Path) -> dict:
     )
 
 
-def restore(model, state, control, ckpt: Mapping) -> dict:
+def restore(model, state, control, ckpt: Mapping, round_off: bool = False) -> dict:
     """Put a loaded checkpoint back into ``state`` and ``control`` (in place); return its extra.
 
     The arrays are overwritten in place, so a Simulator that already stepped this state keeps
-    working. Raises CheckpointMismatchError if the checkpoint belongs to another model.
+    working. Raises CheckpointMismatchError if the checkpoint belongs to another model (with
+    ``round_off``, tables that differ by round-off only are accepted: check_fingerprint).
     """
-    check_fingerprint(model, ckpt, source=str(ckpt.get("path", "the checkpoint")))
+    check_fingerprint(model, ckpt, source=str(ckpt.get("path", "the checkpoint")), round_off=round_off)
     missing = [k for k in REQUIRED_HISTORY_FIELDS if k not in ckpt["state"]]
     if missing:
         raise CheckpointError(f"checkpoint lacks state fields {missing}")
