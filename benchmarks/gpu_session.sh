@@ -8,7 +8,11 @@
 # (SCENE:TAG runs a second case of a scene into TAG-reference; SET_TAG="--set key=value ..." adds
 # settings to that run),
 # then ... gpu_session.sh resume (same warm machine) to continue them. A partial run of an earlier
-# session: call `stage-runs` (carry .gpu/runs), then CONTINUE="shear" ... gpu_session.sh continue. Costs measured on an H100
+# session: call `stage-runs` (carry .gpu/runs), then CONTINUE="shear" ... gpu_session.sh continue
+# (NEW="brazilian" starts that reference beside it, RUN_TESTS=1 runs the CUDA tests beside both).
+# The next session's batch (2026-12-17's note): a1, a2, stage-runs, then
+#   CONTINUE=shear NEW=brazilian RUN_TESTS=1 TESTS_T=420 REF_WALL=1100 MAIN_END=560 ... continue
+#   (carry .gpu/b), then ... resume (the same warm machine) and ... bench. Costs measured on an H100
 # (old law, RESULTS.md): shear reference ~15 min, oedometer ~4 min, Brazilian at 1 mm/s ~14 min,
 # each alone; with 30 device minutes a lease holds the shear and the oedometer (refs, then one
 # resume), the Brazilian in the next. A later session resumes a run from its packed folder and
@@ -161,6 +165,8 @@ case "${1:-main}" in
     for r in "$RUNS"/*-reference; do
       [ -d "$r/checkpoints" ] || continue
       [ -f "$r/summary.json" ] && continue
+      # (a run started by an earlier call may still be going: its wall-time limit outlives a call)
+      pgrep -f "gouge_warp (run|resume) .*$(basename "$r")" >/dev/null && continue
       setsid nohup bash -c "python3 -m gouge_warp resume $r --set max_wall_time_s=$REF_WALL --quiet \
         >> $r.out 2>&1" < /dev/null > /dev/null 2>&1 &
     done
@@ -224,7 +230,20 @@ case "${1:-main}" in
       setsid nohup bash -c "python3 -m gouge_warp resume $r --set max_wall_time_s=$REF_WALL --quiet \
         >> $r.out 2>&1" < /dev/null > /dev/null 2>&1 &
     done
-    sleep 2; wait_until "${MAIN_END:-560}"
+    # NEW="brazilian": also start these reference runs afresh beside them (as in resume)
+    for r in ${NEW:-}; do
+      p=""; [ "$r" = brazilian ] && p="--preset reference"
+      setsid nohup bash -c "python3 -m gouge_warp run $r $p --device $DEV --set vtk=false --set checkpoint_every_s=60 \
+        --set max_wall_time_s=$REF_WALL --out $RUNS/$r-reference --quiet > $RUNS/$r.out 2>&1" < /dev/null > /dev/null 2>&1 &
+    done
+    sleep 2
+    # RUN_TESTS=1: the CUDA tests beside the runs (their log comes back in logs.tgz)
+    if [ -n "${RUN_TESTS:-}" ]; then
+      GOUGE_WARP_TEST_DEVICES=$DEV timeout $TESTS_T python3 -m pytest -q -p no:cacheprovider -k cuda tests/ \
+        --tb=short -rf > "$LOGS/tests.log" 2>&1
+      echo "tests rc=$? at $(elapsed) s"; tail -n 12 "$LOGS/tests.log"
+    fi
+    wait_until "${MAIN_END:-560}"
     progress; pack; pack_checkpoints ;;
   poll)
     cd /tmp/tree 2>/dev/null; env_on
