@@ -236,6 +236,11 @@ class ShearScene(Scene):
                 h_tip = h - self.tip_gap_offset
                 if h_tip > 0:
                     self.inertial_tip = self._inertial_number(h_tip)
+                    if self.inertial_tip > 1e-3 and self.max_inertial_tip <= 1e-3 and inertial <= 1e-3:
+                        # (shear localises between the tips: the mean thickness can hide it)
+                        self.log.warning("inertial number over the tooth-tip gap %.2e exceeds 1e-3 at %.3g m of "
+                                         "shear: not quasi-static where shear localises", self.inertial_tip,
+                                         self.disp)
                     self.max_inertial_tip = max(self.max_inertial_tip, self.inertial_tip)
 
     def after_record(self) -> None:
@@ -349,10 +354,16 @@ class ShearScene(Scene):
                         max_inertial_number_tip_gap=self.max_inertial_tip,
                         tip_gap_at_shear_start_m=self.h_shear - self.tip_gap_offset,
                         quasi_static=bool(self.max_inertial <= 1e-3),
+                        quasi_static_tip_gap=bool(self.max_inertial_tip <= 1e-3),
                         servo_rms_error_pa=float(np.sqrt(np.mean(err**2))), servo_max_error_pa=float(np.abs(err).max()),
                         servo_rms_error_relative=float(np.sqrt(np.mean(err**2)) / self.config["normal_stress"]))
+        warn = []
         if self.max_inertial > 1e-3:
-            out["warning"] = f"inertial number reached {self.max_inertial:.2e} > 1e-3: the shear is not quasi-static"
+            warn.append(f"inertial number reached {self.max_inertial:.2e} > 1e-3: the shear is not quasi-static")
+        if self.max_inertial_tip > 1e-3:
+            warn.append(f"over the tooth-tip gap, where shear localises, it reached {self.max_inertial_tip:.2e} > 1e-3")
+        if warn:
+            out["warning"] = "; ".join(warn)
         return out
 
     def plots(self, run_dir: Path, series: SeriesWriter) -> None:

@@ -130,6 +130,10 @@ def test_teeth_no_tunnelling_at_reference_velocity(tmp_path, device):
     layer = scene.sample.info["layer"]
     ratio = summary["max_inertial_number_tip_gap"] / summary["max_inertial_number"]
     assert ratio > 1.0 and summary["tip_gap_at_shear_start_m"] < summary["shear_start_thickness_m"]
+    # both inertial numbers are judged: the tip gap's warns on its own (the mean can hide it)
+    tip = summary["max_inertial_number_tip_gap"]
+    assert summary["quasi_static_tip_gap"] == (tip <= 1e-3)
+    assert ("tooth-tip gap" in summary.get("warning", "")) == (tip > 1e-3)
     assert layer["tip_to_tip"] < layer["layer_thickness"]
 
 
