@@ -125,6 +125,10 @@ def test_tables_that_differ_by_round_off_only_are_accepted_on_resume(tmp_path, s
     else:
         with pytest.raises(ck.CheckpointMismatchError, match="not round-off: q0 differs by"):
             ck.restore(other, other_state, other_control, ckpt, round_off=True)
+    # a checkpoint from before the stored tables: the message says where it can resume
+    old = dict(ckpt, packing={k: v for k, v in ckpt["packing"].items() if k not in ("node_body", "bond_lc")})
+    with pytest.raises(ck.CheckpointMismatchError, match="predates checkpoints that carry their model"):
+        ck.restore(other, other_state, other_control, old, round_off=True)
 
 
 def _two_checkpoints(tmp_path):

@@ -102,7 +102,9 @@ def round_off_difference(model, packing: Mapping) -> tuple[float | None, str]:
         if t.fingerprint is None:
             continue
         if t.packing is None or t.packing not in packing:
-            return None, f"the checkpoint does not store {t.name}"
+            return None, (f"the checkpoint does not store {t.name}: it predates checkpoints that carry their "
+                          f"model, so resume it where the sample regenerates bit for bit (the machine, or "
+                          f"the same numpy, that wrote it)")
         a, b = np.asarray(model.table(t.name)), np.asarray(packing[t.packing])
         if a.shape != b.shape:
             return None, f"{t.name} has shape {b.shape} in the checkpoint, {a.shape} here"
