@@ -213,8 +213,8 @@ case "${1:-main}" in
     # CONTINUE="shear": each partial reference run of an earlier session, rebuilt from its folder
     # in docs/results/NAME-reference-gpu-partial plus the checkpoint and run file that stage-runs
     # parked, resumed with max_wall_time_s = REF_WALL in the background; then like resume.
-    # (A checkpoint resumes only where the sample regenerates bit for bit: the GPU machine's own
-    # numpy, not this development machine's, see RESULTS.md.)
+    # (Checkpoints written before 2026-12-17's 2eb71e8, the shear's among them, do not store their
+    # polygons: they resume only where the sample regenerates bit for bit, i.e. on the GPU machine.)
     if ! PYTHONPATH=/tmp/gpusite python3 -c "import warp" 2>/dev/null; then
       setup > "$LOGS/setup.log" 2>&1 || { cat "$LOGS/setup.log"; exit 1; }
     fi

@@ -113,14 +113,10 @@ def batch_models(models) -> "Model":
     # host tables
     for t in TABLES:
         arrays = [m.table(t.name) for m in models]
-        if t.name == "body_node_start":
-            v = np.concatenate([a[:-1] + b.starts.node[k] for k, a in enumerate(arrays)] + [[b.n_nodes]])
-            b.body_node_start_np = v.astype(arrays[0].dtype)
-            continue
-        if t.name == "input_vertex_start":
+        if t.name in ("body_node_start", "input_vertex_start"):  # run starts: offset by the rows before
             off = np.concatenate([[0], np.cumsum([a[-1] for a in arrays])])
             v = np.concatenate([a[:-1] + off[k] for k, a in enumerate(arrays)] + [[off[-1]]])
-            b.input_vertex_start_np = v.astype(arrays[0].dtype)
+            setattr(b, t.name + "_np", v.astype(arrays[0].dtype))
             continue
         setattr(b, t.name + "_np", joined(t.name, arrays, "bond" if t.name.startswith("bond_") else None))
     b.bond_pairs_np = np.zeros((0, 2), dtype=np.int64)  # (each world's own pairs are on its member)

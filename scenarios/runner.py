@@ -105,12 +105,10 @@ class Runner:
         self._t_start = time.perf_counter()
         self._check_writers()
         ckpt = load_checkpoint(ckpt_path)
-        # The grid is restored with the state, so it keeps the checkpoint's cell capacity: on another
-        # machine the regenerated sample may differ in its last bits, and the capacity (eight times
-        # the fullest cell at the start) with it. What round-off is left after the stored polygons
-        # (the finalize's own arithmetic on another numpy) is accepted, with a warning.
-        # The polygons come from the checkpoint where it has them (checkpoints since this commit),
-        # so the model is the one that wrote it, whatever this machine's numpy regenerates.
+        # Another machine's numpy may regenerate the sample with other last bits. So the model is
+        # built from the polygons the checkpoint stored (where it has them), and keeps the
+        # checkpoint's cell capacity, since the grid is restored with the state. What round-off
+        # the finalize's own arithmetic leaves is accepted, with a warning (check_fingerprint).
         stored = ckpt["packing"]
         geometry = stored if "input_vertices" in stored and "input_vertex_start" in stored else None
         self.build(cell_capacity=int(ckpt["fingerprint"]["cell_capacity"]), geometry=geometry)

@@ -96,7 +96,7 @@ def round_off_difference(model, packing: Mapping) -> tuple[float | None, str]:
     """How far this model's fingerprinted tables are from those a checkpoint stored: the largest
     relative difference of a float table (each relative to its largest magnitude), or None with
     the reason when they are not the same up to round-off (an integer table differs, a shape
-    differs, or the checkpoint does not hold the table: checkpoints before 0.1's bond tables)."""
+    differs, or the checkpoint does not hold the table: checkpoints written before 2026-12-17)."""
     worst = 0.0
     for t in TABLES:
         if t.fingerprint is None:
