@@ -11,7 +11,7 @@
 # session: call `stage-runs` (carry .gpu/runs), then CONTINUE="shear" ... gpu_session.sh continue
 # (NEW="brazilian" starts that reference beside it, RUN_TESTS=1 runs the CUDA tests beside both).
 # The next session's batch (2026-12-17's note): a1, a2, stage-runs, then
-#   CONTINUE=shear NEW=brazilian RUN_TESTS=1 TESTS_T=420 REF_WALL=1100 MAIN_END=560 ... continue
+#   CONTINUE=shear NEW=brazilian RUN_TESTS=1 RESTART=1 AGREE=1 TESTS_T=300 REF_WALL=1100 MAIN_END=560 ... continue
 #   (carry .gpu/b), then ... resume (the same warm machine) and ... bench. Costs measured on an H100
 # (old law, RESULTS.md): shear reference ~15 min, oedometer ~4 min, Brazilian at 1 mm/s ~14 min,
 # each alone; with 30 device minutes a lease holds the shear and the oedometer (refs, then one
@@ -74,7 +74,7 @@ pack() {  # every run folder without its checkpoints, one archive each, and one 
     name=$(basename "$r")
     tar -czf "$OUT/$name.tgz" -C "$RUNS" --exclude=checkpoints "$name" 2>/dev/null
   done
-  for f in throughput restart_tolerance speed_vs_error cohort; do
+  for f in throughput restart_tolerance speed_vs_error cohort device_agreement; do
     cp "benchmarks/results/$f.json" "$LOGS/" 2>/dev/null
   done
   cp "$RUNS"/*.log "$RUNS"/*.out benchmarks/results/speed_vs_error_brazilian.png "$LOGS/" 2>/dev/null
@@ -236,12 +236,25 @@ case "${1:-main}" in
       setsid nohup bash -c "python3 -m gouge_warp run $r $p --device $DEV --set vtk=false --set checkpoint_every_s=60 \
         --set max_wall_time_s=$REF_WALL --out $RUNS/$r-reference --quiet > $RUNS/$r.out 2>&1" < /dev/null > /dev/null 2>&1 &
     done
+    # AGREE=1: the quick Brazilian disc and the small shear on this device, one after the other, to
+    # compare with the same runs on the CPU (benchmarks/device_agreement.py; timing does not matter)
+    if [ -n "${AGREE:-}" ]; then
+      setsid nohup bash -c "python3 -m gouge_warp run brazilian --device $DEV --set vtk=false \
+        --out $RUNS/$DEV-brazilian-quick --quiet > $RUNS/agree.out 2>&1; python3 -m gouge_warp run shear \
+        --preset small --device $DEV --set vtk=false --out $RUNS/$DEV-shear-small --quiet >> $RUNS/agree.out 2>&1" \
+        < /dev/null > /dev/null 2>&1 &
+    fi
     sleep 2
-    # RUN_TESTS=1: the CUDA tests beside the runs (their log comes back in logs.tgz)
+    # RUN_TESTS=1: the CUDA tests beside the runs (their log comes back in logs.tgz); RESTART=1:
+    # then the CUDA restart tolerance (benchmarks/restart_tolerance.py)
     if [ -n "${RUN_TESTS:-}" ]; then
       GOUGE_WARP_TEST_DEVICES=$DEV timeout $TESTS_T python3 -m pytest -q -p no:cacheprovider -k cuda tests/ \
         --tb=short -rf > "$LOGS/tests.log" 2>&1
       echo "tests rc=$? at $(elapsed) s"; tail -n 12 "$LOGS/tests.log"
+    fi
+    if [ -n "${RESTART:-}" ]; then
+      timeout $RESTART_T python3 benchmarks/restart_tolerance.py --device $DEV > "$LOGS/restart.log" 2>&1
+      echo "restart tolerance rc=$? at $(elapsed) s"; tail -n 14 "$LOGS/restart.log"
     fi
     wait_until "${MAIN_END:-560}"
     progress; pack; pack_checkpoints ;;
