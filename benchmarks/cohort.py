@@ -49,21 +49,39 @@ def main() -> int:
     from gouge_warp.scenarios.batch_run import BatchRunner
     from gouge_warp.scenarios.runner import Runner
 
-    # the time spent building (sample, tessellation, model, start), apart from the stepping
-    built = [0.0]
+    # Where the time goes, both ways: building (sample, tessellation, model, start), stepping
+    # (Simulator.run), the records (measure and row), appending them (series.csv and run.h5),
+    # snapshots, checkpoints and plots; the outermost timed call of a stack counts alone, so the
+    # parts add up without double counting. The rest (summaries, the batch's loop) is "other".
+    from gouge_warp.io.hdf5 import RunFile
+    from gouge_warp.scenarios.run_folder import SeriesWriter
+    from gouge_warp.simulator import Simulator
 
-    def timed(build):
-        def wrapper(self, *a):
+    parts = dict.fromkeys(("build", "step", "record", "append", "snapshot", "checkpoint", "plots"), 0.0)
+    depth = [0]
+
+    def timed(fn, part):
+        def wrapper(*a, **k):
+            depth[0] += 1
             t0 = time.perf_counter()
             try:
-                return build(self, *a)
+                return fn(*a, **k)
             finally:
-                built[0] += time.perf_counter() - t0
+                depth[0] -= 1
+                if depth[0] == 0:
+                    parts[part] += time.perf_counter() - t0
         return wrapper
 
-    Runner.build = timed(Runner.build)  # (a batch builds its members with it, then assembles them)
-    BatchRunner._assemble = timed(BatchRunner._assemble)
+    Runner.build = timed(Runner.build, "build")  # (a batch builds its members with it, then assembles them)
+    BatchRunner._assemble = timed(BatchRunner._assemble, "build")
+    Simulator.run = timed(Simulator.run, "step")
+    Runner._record = timed(Runner._record, "record")
+    RunFile.append_series = timed(RunFile.append_series, "append")
+    SeriesWriter.append = timed(SeriesWriter.append, "append")
+    Runner._snapshot = timed(Runner._snapshot, "snapshot")
+    Runner._checkpoint = timed(Runner._checkpoint, "checkpoint")
     cls = scene_class(args.scene)
+    cls.plots = timed(cls.plots, "plots")
     sets = dict(vtk=False, device=args.device, checkpoint_every_s=1e9) | parse_set(args.sets)
 
     def scene(seed):
@@ -75,24 +93,33 @@ def main() -> int:
     shutil.rmtree(work / "single", ignore_errors=True)
     # compile every kernel variant first, so that neither way pays for it
     run_scene(scene(0), work / "warmup", progress=False)
+    def taken(total):
+        out = {k: round(v, 3) for k, v in parts.items()}
+        out["other"] = round(total - sum(parts.values()), 3)
+        for k in parts:
+            parts[k] = 0.0
+        return out
+
+    taken(0.0)
     t = time.perf_counter()
-    built[0] = 0.0
     res = run_batched([scene(s) for s in seeds], [work / "batched" / f"seed{s}" for s in seeds], progress=False)
     t_batched = time.perf_counter() - t
-    build_batched = built[0]
+    batched_parts = taken(t_batched)
+    build_batched = batched_parts["build"]
     failed = [s for s, r in zip(seeds, res) if isinstance(r, BaseException)]
     print(f"batched: {args.n_worlds} worlds in {t_batched:.1f} s" + (f"; failed: {failed}" if failed else ""))
     rec = base_record("cohort", device_description(resolve_device(args.device))) | dict(
         scene=args.scene, preset=args.preset, sets={k: str(v) for k, v in parse_set(args.sets).items()},
-        n_worlds=args.n_worlds, batched_s=t_batched, batched_build_s=build_batched, failed=failed,
+        n_worlds=args.n_worlds, batched_s=t_batched, batched_build_s=build_batched, batched_parts_s=batched_parts,
+        failed=failed,
         steps=[r.get("steps") for r in res if isinstance(r, dict)])
     if not args.skip_single:
         t = time.perf_counter()
-        built[0] = 0.0
         for s in seeds:
             run_scene(scene(s), work / "single" / f"seed{s}", progress=False)
         t_single = time.perf_counter() - t
-        build_single = built[0]
+        single_parts = taken(t_single)
+        build_single = single_parts["build"]
         diffs = []
         for s in seeds:
             if s in failed:
@@ -105,12 +132,15 @@ def main() -> int:
             diffs.append(max(float(np.abs(a[c] - b[c]).max() / (np.abs(b[c]).max() + 1e-300)) for c in b.dtype.names))
         # the stepping alone (with the records, snapshots and checkpoints between chunks)
         step_b, step_s = t_batched - build_batched, t_single - build_single
-        rec |= dict(single_s=t_single, single_build_s=build_single, batched_speedup=t_single / t_batched,
+        rec |= dict(single_s=t_single, single_build_s=build_single, single_parts_s=single_parts, batched_speedup=t_single / t_batched,
                     stepping_speedup=step_s / step_b, max_relative_series_difference=max(diffs) if diffs else None)
         print(f"one by one: {t_single:.1f} s ({build_single:.1f} s building); batched: {t_batched:.1f} s "
               f"({build_batched:.1f} s building); speed-up {t_single / t_batched:.2f} in all, "
               f"{step_s / step_b:.2f} stepping; largest relative difference of a member's series from its single "
               f"run: {rec['max_relative_series_difference']:.3g}")
+        print(f"{'part (s)':12s} {'one by one':>11s} {'batched':>9s}")
+        for k in single_parts:
+            print(f"{k:12s} {single_parts[k]:11.2f} {batched_parts[k]:9.2f}")
         if resolve_device(args.device) == "cpu" and any(d != 0 for d in diffs):
             print("FAIL: on the CPU a batched member must equal its single run bit for bit")
             return 1
