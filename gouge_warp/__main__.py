@@ -2,4 +2,5 @@
 
 from gouge_warp.cli import main
 
-raise SystemExit(main())
+if __name__ == "__main__":  # (not when a spawned worker process imports it)
+    raise SystemExit(main())

@@ -20,10 +20,12 @@ sweep reruns them.
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 
 from gouge_warp.errors import InstabilityError
+from gouge_warp.io.plots import deferred
 
 from .run_folder import RunFolder
 from .runner import Runner
@@ -114,7 +116,12 @@ class BatchRunner:
             for r in started:
                 r.folder.remove_own_files()
             raise
-        return self._loop()
+        if len(self.runners) == 1:
+            return self._loop()
+        # the members' figures are drawn in other processes while the batch steps on (one core
+        # is the stepping's on the CPU); each member's summary.json follows its figures
+        with deferred(workers=max(1, min(8, (os.cpu_count() or 2) - 1))):
+            return self._loop()
 
     def _loop(self) -> list:
         from gouge_warp.io.progress import Progress

@@ -20,6 +20,7 @@ from pathlib import Path
 
 from gouge_warp import __version__
 from gouge_warp.device import device_description
+from gouge_warp.io.plots import then
 from gouge_warp.jsonable import json_text
 from gouge_warp.provenance import code_commit
 
@@ -302,7 +303,9 @@ class Runner:
         self._checkpoint()
         folder.close()
         scene.plots(folder.path, folder.series)
-        folder.write_summary(summary)
+        # summary.json marks the run finished: it comes once the figures exist (in a batched
+        # cohort they are drawn in worker processes meanwhile: gouge_warp.io.plots.deferred)
+        then(lambda: folder.write_summary(summary))
         scene.log.info("finished: %s", json_text(summary, indent=None))
         return summary
 
