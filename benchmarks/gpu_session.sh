@@ -11,7 +11,8 @@
 # session: call `stage-runs` (carry .gpu/runs), then CONTINUE="shear" ... gpu_session.sh continue
 # (NEW="brazilian" starts that reference beside it, RUN_TESTS=1 runs the CUDA tests beside both).
 # The next session's batch (2026-12-17's note): a1, a2, stage-runs, then
-#   CONTINUE=shear NEW=brazilian RUN_TESTS=1 RESTART=1 AGREE=1 TESTS_T=300 REF_WALL=1100 MAIN_END=560 ... continue
+#   CONTINUE=shear NEW=brazilian SWEEPS=brazilian_loading_rate_reference RUN_TESTS=1 RESTART=1 AGREE=1
+#   TESTS_T=300 REF_WALL=1100 MAIN_END=560 ... continue
 #   (carry .gpu/b), then ... resume (the same warm machine) and ... bench. Costs measured on an H100
 # (old law, RESULTS.md): shear reference ~15 min, oedometer ~4 min, Brazilian at 1 mm/s ~14 min,
 # each alone; with 30 device minutes a lease holds the shear and the oedometer (refs, then one
@@ -94,8 +95,16 @@ pack_checkpoints() {  # the newest checkpoint of each unfinished run, to resume 
 wait_until() {  # $1: seconds since the call started; returns early once no reference run is running
   while [ "$(elapsed)" -lt "$1" ]; do
     # (resumed runs count too: the resume mode returned at once on the H200 when only "run" did)
-    if ! pgrep -f "gouge_warp (run|resume)" >/dev/null && ! pgrep -f "speed_vs_error" >/dev/null; then break; fi
+    if ! pgrep -f "gouge_warp (run|resume|sweep)" >/dev/null && ! pgrep -f "speed_vs_error" >/dev/null; then break; fi
     sleep 10
+  done
+}
+
+start_sweeps() {
+  for sw in ${SWEEPS:-}; do
+    pgrep -f "gouge_warp sweep .*$sw" >/dev/null && continue  # (still going, from an earlier call)
+    setsid nohup bash -c "python3 -m gouge_warp sweep scenarios/studies/$sw.toml --device $DEV --workers 0 \
+      --batch 8 --out $RUNS/$sw --quiet > $RUNS/$sw.out 2>&1" < /dev/null > /dev/null 2>&1 &
   done
 }
 
@@ -176,6 +185,7 @@ case "${1:-main}" in
       setsid nohup bash -c "python3 -m gouge_warp run $r $p --device $DEV --set vtk=false --set checkpoint_every_s=60 \
         --set max_wall_time_s=$REF_WALL --out $RUNS/$r-reference --quiet > $RUNS/$r.out 2>&1" < /dev/null > /dev/null 2>&1 &
     done
+    start_sweeps
     sleep 2; wait_until "${MAIN_END:-560}"
     progress; pack; pack_checkpoints ;;
   check|tests|bench)
@@ -236,6 +246,10 @@ case "${1:-main}" in
       setsid nohup bash -c "python3 -m gouge_warp run $r $p --device $DEV --set vtk=false --set checkpoint_every_s=60 \
         --set max_wall_time_s=$REF_WALL --out $RUNS/$r-reference --quiet > $RUNS/$r.out 2>&1" < /dev/null > /dev/null 2>&1 &
     done
+    # SWEEPS="brazilian_loading_rate_reference": these studies (scenarios/studies/NAME.toml) batched
+    # on this device in the background, into $RUNS/NAME (a later call's `resume` reruns what has
+    # not finished, unless it is still going)
+    start_sweeps
     # AGREE=1: the quick Brazilian disc and the small shear on this device, one after the other, to
     # compare with the same runs on the CPU (benchmarks/device_agreement.py; timing does not matter)
     if [ -n "${AGREE:-}" ]; then
