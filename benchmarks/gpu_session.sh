@@ -60,7 +60,7 @@ install_tree() {  # the package-dir mapping of pyproject.toml, by copying (no pi
 }
 
 progress() {
-  for r in "$RUNS"/*/; do
+  for r in "$RUNS"/*/ "$RUNS"/*/case_*/; do
     [ -f "$r/series.csv" ] || continue
     n=$(($(wc -l < "$r/series.csv") - 1))
     state=running; [ -f "$r/summary.json" ] && state=finished
