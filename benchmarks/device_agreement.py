@@ -71,8 +71,8 @@ def compare(a: Path, b: Path) -> dict:
         scale = float(np.nanmax(np.abs(np.where(finite, np.nan_to_num(x), 0.0)))) if finite.any() else 0.0
         rel = np.nan_to_num(d / scale, nan=1.0) if scale > 0 else np.where(d > 0, 1.0, 0.0)
         over = np.nonzero(rel > 1e-6)[0]
-        columns[name] = dict(max_relative=float(rel.max()) if n else 0.0,
-                             first_record_over_1e-6=int(over[0]) if len(over) else None)
+        columns[name] = {"max_relative": float(rel.max()) if n else 0.0,
+                         "first_record_over_1e-6": int(over[0]) if len(over) else None}
     return dict(run_a=str(a), run_b=str(b), device_a=ca.get("device_description"), device_b=cb.get("device_description"),
                 commit_a=ca.get("code_commit"), commit_b=cb.get("code_commit"), records_a=len(next(iter(ra.values()))),
                 records_b=len(next(iter(rb.values()))), records_compared=n, summary=summary, series=columns)
