@@ -210,7 +210,7 @@ class WorldState:
 
     @property
     def step(self) -> int:
-        return int(self.shared.step_index.numpy()[0])
+        return int(self.shared.step_index.numpy()[self.world])
 
     @property
     def time(self) -> float:
@@ -325,10 +325,7 @@ def batch_state(batch_model, states):
     from .state import FIELDS as STATE_FIELDS
 
     b = batch_model
-    shared = b.state()
-    steps = {int(s.step_index.numpy()[0]) for s in states}
-    if len(steps) != 1:
-        raise ValueError(f"the members of a batch must start at the same step, got {sorted(steps)}")
+    shared = b.state()  # (each world keeps its own step count: members may start at different steps)
     for owner_of, fields in ((lambda s: s, STATE_FIELDS), (lambda s: s.contacts, CONTACT_FIELDS)):
         for f in fields:
             arrays = [getattr(owner_of(s), f.name).numpy() for s in states]

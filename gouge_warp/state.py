@@ -48,7 +48,9 @@ FIELDS = (
     Field("event_bond", "int32", "n_bond_rows", "1", "breakage log: the bond (a bond breaks once: n_bonds rows)"),
     Field("event_step", "int32", "n_bond_rows", "1", "breakage log: the step"),
     Field("event_mode", "int32", "n_bond_rows", "1", "breakage log: the BreakMode"),
-    Field("step_index", "int32", "one", "1", "steps taken"),
+    Field("step_index", "int32", "n_worlds", "1", "steps taken (by each world of a batch)"),
+    Field("step_until", "int32", "n_worlds", "1", "a world waits, frozen, once it has taken this many steps (a "
+          "batch aligns its worlds' records with it; a single scene never waits)", init=2**31 - 1, checkpoint=False),
     Field("sim_time", "scalar", "n_worlds", "s", "simulated time of each world (its own time step)"),
     Field("status", "int32", "status_size", "1", "the status word (kernels/types.py StatusEntry)"),
     Field("min_gap", "scalar", "n_worlds", "m", "smallest gap of an active contact so far, per world",
@@ -99,7 +101,8 @@ class State:
                                                  step=self.event_step, mode=self.event_mode))
 
     def info_data(self):
-        return self._struct("info", lambda S: fill(S.StepInfo(), step_index=self.step_index, sim_time=self.sim_time,
+        return self._struct("info", lambda S: fill(S.StepInfo(), step_index=self.step_index, step_until=self.step_until,
+                                                  sim_time=self.sim_time,
                                                   status=self.status, min_gap=self.min_gap))
 
     # -- host views ---------------------------------------------------------------------------

@@ -20,7 +20,7 @@ import functools
 
 import warp as wp
 
-from .data import structs_for
+from .data import structs_for, waits
 from .types import KERNEL_OPTIONS, Status, StatusEntry, clamp_cell, types_for, wrap_cell
 
 
@@ -67,10 +67,12 @@ def build(precision: str, periodic: bool):
     scalar, vec2 = T.scalar, T.vec2
 
     @wp.kernel(**KERNEL_OPTIONS)
-    def grid_check(bodies: S.Bodies, body_q: wp.array(dtype=T.vec3), grid: Grid):
+    def grid_check(bodies: S.Bodies, body_q: wp.array(dtype=T.vec3), grid: Grid, info: S.StepInfo):
         """Raise the rebuild flag when a body has moved more than half the skin since the build."""
         b = wp.tid()
         w = bodies.world[b]
+        if waits(info, w):
+            return  # (a waiting world does not move; its flag stays for its next step)
         layout = grid.layout[w]
         q = body_q[b]
         q0 = grid.build_q[b]
@@ -163,7 +165,7 @@ def launch(model, state, record: bool = False) -> list:
     d = model.data
     body_q = state.body_q
     args = [
-        (check, model.n_bodies, [d.bodies, body_q, grid]),
+        (check, model.n_bodies, [d.bodies, body_q, grid, state.info_data()]),
         (clear, max(model.n_cells, model.n_bodies), [d.bodies, model.n_bodies, body_q, grid]),
         (binning, model.n_nodes, [d.contour, d.bodies, body_q, state.frames_data(), grid, state.status]),
     ]

@@ -35,7 +35,7 @@ import functools
 
 import warp as wp
 
-from .data import log_break, structs_for
+from .data import log_break, structs_for, waits
 from .narrowphase import candidates_struct
 from .types import KERNEL_OPTIONS, BreakMode, Status, StatusEntry, types_for
 
@@ -256,6 +256,8 @@ def build(precision: str, bonded: bool):
         bodies_inv_mass = bodies.inv_mass
         a = contour.node_body[i]
         w = bodies.world[a]  # the node's world: its constants and its time step
+        if waits(info, w):
+            return
         law = laws[w]
         dt = dts[w]
         slots = law.slots
@@ -329,10 +331,10 @@ def build(precision: str, bonded: bool):
                     sigma_t = law.k_t * delta_t
                     if -sigma_n > law.t_pass:
                         intact = 0
-                        log_break(log, bond, int(BreakMode.TENSION), info.step_index[0], info.status)
+                        log_break(log, bond, int(BreakMode.TENSION), info.step_index[w], info.status)
                     elif wp.abs(sigma_t) > law.c_pass + law.mu * wp.max(sigma_n, zero):
                         intact = 0
-                        log_break(log, bond, int(BreakMode.SHEAR), info.step_index[0], info.status)
+                        log_break(log, bond, int(BreakMode.SHEAR), info.step_index[w], info.status)
                     if intact == 0:
                         bonds_intact[bond] = 0
                         # the free contact it leaves keeps the bond's length while loaded, and
@@ -377,7 +379,7 @@ def build(precision: str, bonded: bool):
                     flag = int(Status.DEEP_PENETRATION)
                     if (wp.atomic_or(info.status, 0, flag) & flag) == 0:
                         info.status[StatusEntry.BAD_BODY] = a
-                        info.status[StatusEntry.BAD_STEP] = info.step_index[0]
+                        info.status[StatusEntry.BAD_STEP] = info.step_index[w]
             history_tangential[slot] = delta_t
             history_bond[slot] = bond
             history_fn[slot] = fn + fw_pn + fw_qn  # the contact's whole normal force

@@ -100,7 +100,8 @@ def structs_for(precision: str) -> SimpleNamespace:
 
     @wp.struct
     class StepInfo:
-        step_index: wp.array(dtype=wp.int32)  # steps taken (one element)
+        step_index: wp.array(dtype=wp.int32)  # steps taken by each world
+        step_until: wp.array(dtype=wp.int32)  # each world waits (frozen) once it has taken this many
         sim_time: wp.array(dtype=scalar)  # simulated time of each world, s
         status: wp.array(dtype=wp.int32)  # the status word (see types.StatusEntry)
         min_gap: wp.array(dtype=scalar)  # smallest gap of an active contact so far in each world, m
@@ -120,6 +121,14 @@ def fill(instance, **values):
     if missing or unknown:
         raise ValueError(f"{instance._cls.key}: fields not set {missing}, unknown fields {unknown}")
     return instance
+
+
+@wp.func
+def waits(info: Any, w: int):
+    """World w has reached the step its batch told it to stop at: it is frozen this step (no
+    detection, force, motion or clock), while the other worlds of the batch catch up. A single
+    scene never waits (its limit is the largest int32)."""
+    return info.step_index[w] >= info.step_until[w]
 
 
 @wp.func

@@ -24,7 +24,7 @@ import functools
 import warp as wp
 
 from .broadphase import grid_struct
-from .data import structs_for
+from .data import structs_for, waits
 from .types import KERNEL_OPTIONS, Status, StatusEntry, WallMode, types_for
 
 
@@ -110,22 +110,25 @@ def build(precision: str, periodic: bool):
         return q
 
     @wp.func
-    def flag_bad_body(b: int, q: vec3, v: vec3, kinematic: int, motion: Motion, dt: scalar, info: S.StepInfo):
+    def flag_bad_body(b: int, w: int, q: vec3, v: vec3, kinematic: int, motion: Motion, dt: scalar,
+                      info: S.StepInfo):
         if not (wp.isfinite(q) and wp.isfinite(v)):
             flag = int(Status.NONFINITE)
             if (wp.atomic_or(info.status, 0, flag) & flag) == 0:
                 info.status[StatusEntry.BAD_BODY] = b
-                info.status[StatusEntry.BAD_STEP] = info.step_index[0]
+                info.status[StatusEntry.BAD_STEP] = info.step_index[w]
         elif kinematic == 0 and wp.sqrt(v[0] * v[0] + v[1] * v[1]) * dt > motion.runaway_step:
             if (wp.atomic_or(info.status, 0, int(Status.RUNAWAY)) & int(Status.RUNAWAY | Status.NONFINITE)) == 0:
                 info.status[StatusEntry.BAD_BODY] = b
-                info.status[StatusEntry.BAD_STEP] = info.step_index[0]
+                info.status[StatusEntry.BAD_STEP] = info.step_index[w]
 
     @wp.kernel(**KERNEL_OPTIONS)
     def integrate(bodies: S.Bodies, motions: wp.array(dtype=Motion), dts: wp.array(dtype=scalar), drive: WallDrive,
                   body: S.BodyState, info: S.StepInfo):
         b = wp.tid()
         w = bodies.world[b]
+        if waits(info, w):
+            return
         motion = motions[w]
         dt = dts[w]
         f = body.f[b]
@@ -150,7 +153,7 @@ def build(precision: str, periodic: bool):
             q = wrap_periodic(q, kinematic, motion)
         body.q[b] = q
         body.qd[b] = v
-        flag_bad_body(b, q, v, kinematic, motion, dt, info)
+        flag_bad_body(b, w, q, v, kinematic, motion, dt, info)
 
     @wp.kernel(**KERNEL_OPTIONS)
     def update_node_frames(contour: S.Contour, body_q: wp.array(dtype=vec3), frames: S.NodeFrames):
@@ -167,17 +170,20 @@ def build(precision: str, periodic: bool):
     @wp.kernel(**KERNEL_OPTIONS)
     def finish_step(dts: wp.array(dtype=scalar), grid: Grid, info: S.StepInfo):
         """The step's housekeeping, one thread: count a step with a grid rebuild (of any
-        world), lower the flags, advance the step counter and each world's clock."""
+        world), lower the flags, advance each world's step counter and clock (a world that
+        waits keeps all of them as they are)."""
         rebuilt = int(0)
         for w in range(dts.shape[0]):
+            if waits(info, w):
+                continue
             if grid.rebuild_flag[w] != 0:
                 rebuilt = 1
                 grid.rebuild_count[w] = grid.rebuild_count[w] + 1
             grid.rebuild_flag[w] = 0
             info.sim_time[w] = info.sim_time[w] + dts[w]
+            info.step_index[w] = info.step_index[w] + 1
         info.status[StatusEntry.REBUILDS] = info.status[StatusEntry.REBUILDS] + rebuilt
         grid.rebuild_any[0] = 0
-        info.step_index[0] = info.step_index[0] + 1
 
     return integrate, update_node_frames, finish_step
 

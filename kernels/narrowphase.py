@@ -21,7 +21,7 @@ import functools
 import warp as wp
 
 from .broadphase import grid_struct
-from .data import log_break, structs_for
+from .data import log_break, structs_for, waits
 from .types import KERNEL_OPTIONS, BreakMode, Status, StatusEntry, clamp_cell, types_for, wrap_cell
 
 PROJECTION_TOLERANCE = 1e-6  # relative to the segment length
@@ -209,6 +209,8 @@ def build(precision: str, periodic: bool):
         i = wp.tid()
         a = contour.node_body[i]
         w = bodies.world[a]  # the node's world: its cells list only that world's segments
+        if waits(info, w):
+            return
         det = detections[w]
         slots = det.slots
         base = i * slots
@@ -323,7 +325,7 @@ def build(precision: str, periodic: bool):
                       history.tangential, history.lc, history.wedge, history.gap, history.bond, bonds.intact, base,
                       n_found, slots)
         break_lost_bonds(cand.bond, history.partner, history.bond, bonds.intact, log, base, n_found, slots,
-                         info.step_index[0], info.status)
+                         info.step_index[w], info.status)
 
     return narrowphase
 

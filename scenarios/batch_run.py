@@ -3,9 +3,10 @@ each into its own run folder, exactly as if each had run alone.
 
 Each member keeps its own Runner (its folder, series, snapshots, checkpoints, summary and
 plots) and its own scene; only the stepping is shared. Every world steps with its own time
-step, so the members' record intervals differ in steps: the shared Simulator advances all worlds
-to the nearest record of any member, and the members whose record falls there take it (the
-Runner's own pieces: ``_next_chunk``, ``_after_chunk``, ``_end``). A member whose scene is done
+step, so the members' record intervals differ in steps: each chunk lets every running world take
+the steps to its next record, and a world that gets there first waits, frozen (``step_until``:
+no detection, force, motion or clock for it), until the last one does; then every member takes
+its record (the Runner's own pieces: ``_next_chunk``, ``_after_chunk``, ``_end``). A member whose scene is done
 (or stopped at a limit) has its walls stopped and its servos released, and idles beside the
 others until the last one ends: what it does then is written nowhere.
 
@@ -23,6 +24,8 @@ from __future__ import annotations
 import os
 import time
 from pathlib import Path
+
+import numpy as np
 
 from gouge_warp.errors import InstabilityError
 from gouge_warp.io.plots import deferred
@@ -147,22 +150,35 @@ class BatchRunner:
                        disable=None if self.progress is None else not self.progress)
         try:
             while pending:
-                n = min(pending.values())
-                before = self.state.step
+                # Each running world steps to its next record and waits there, frozen, for the
+                # others (an ended world waits for good): one chunk ends at one record of every
+                # world. Cutting the chunks at the nearest record of any world instead made them
+                # ~4 steps long for 4 tiny discs, each with its status read.
+                before = self._world_steps()
+                until = before.copy()
+                for w, k in enumerate(self.members):
+                    if k in pending:
+                        until[w] += pending[k]
+                self.state.step_until.assign(until.astype(np.int32))
+                n = max(pending.values())
                 try:
                     self.sim.run(self.state, self.control, n)
+                    for k in pending:
+                        pending[k] = 0
                 except InstabilityError as exc:
                     # one world blew up: it ends (as it would alone), the others go on without it
                     bad = self._failed_world(pending)
                     if bad is None:
                         raise
-                    n = self.state.step - before
+                    taken = self._world_steps() - before  # how far each world got
+                    for w, k in enumerate(self.members):
+                        if k in pending:
+                            pending[k] -= int(taken[w])
                     self._member_failed(bad, exc, results)
                     del pending[bad]
                     self._without(bad, pending)
                 bar.update(n, info=f"{len(pending)} of {len(self.runners)} worlds running")
                 for k in sorted(pending):
-                    pending[k] -= n
                     if pending[k] > 0:
                         continue
                     r = self.runners[k]
@@ -191,6 +207,10 @@ class BatchRunner:
             return results
         bar.close()
         return results
+
+    def _world_steps(self) -> np.ndarray:
+        """The steps each world of the batch has taken."""
+        return self.state.step_index.numpy().astype(np.int64)
 
     def _member_failed(self, k: int, exc: BaseException, results: list) -> None:
         r = self.runners[k]

@@ -166,3 +166,68 @@ def test_a_world_that_blows_up_fails_alone_and_the_others_are_still_their_single
         assert (outs[k] / "summary.json").exists()
         run_scene(oed(**members[k]), tmp_path / f"alone{k}", progress=False)
         assert (outs[k] / "series.csv").read_text() == (tmp_path / f"alone{k}" / "series.csv").read_text()
+
+
+def test_a_world_told_to_wait_is_frozen_while_the_others_step(device):
+    """step_until: a world that has taken its steps waits, bit for bit as it was (poses,
+    velocities, forces, contacts, clock, step count), while the other world goes on; released,
+    it takes the very steps it would have taken without the wait."""
+    from gouge_warp.batch import batch_models, batch_state
+
+    def built():
+        scenes = [scene("brazilian", device, seed=s) for s in (0, 1)]
+        for s in scenes:
+            from gouge_warp.scenarios.runner import Runner
+
+            Runner(s, progress=False).build()
+        return scenes
+
+    def batch(scenes):
+        from gouge_warp.simulator import Simulator
+
+        model = batch_models([s.model for s in scenes])
+        state = batch_state(model, [s.state for s in scenes])
+        sim = Simulator(model, dt=[s.sim.dt for s in scenes], check_interval=50)
+        for w, s in enumerate(scenes):
+            lo, hi = model.starts.body[w], model.starts.body[w + 1]
+            own = s.control.host_arrays()
+            control = model.control()
+            for name, values in own.items():
+                getattr(control, name + "_np")[lo:hi] = values
+        control.push()
+        return model, state, sim, control
+
+    fields = ("body_q", "body_qd", "body_f_last", "body_f_sum", "sim_time", "step_index")
+
+    def world(model, state, w):
+        lo, hi = model.starts.body[w], model.starts.body[w + 1]
+        out = {f: getattr(state, f).numpy()[lo:hi].copy() for f in fields[:4]}
+        out["sim_time"] = state.sim_time.numpy()[w]
+        out["step_index"] = state.step_index.numpy()[w]
+        nlo, nhi = model.starts.slot[w], model.starts.slot[w + 1]
+        out["slot_tangential"] = state.contacts.slot_tangential.numpy()[nlo:nhi].copy()
+        return out
+
+    # reference: both worlds step 300 times
+    model, state, sim, control = batch(built())
+    sim.run(state, control, 300)
+    ref = world(model, state, 0)
+    # world 0 waits after 120 steps while world 1 takes 300; then world 0 takes its last 180
+    model, state, sim, control = batch(built())
+    state.step_until.assign(np.array([120, 300], dtype=np.int32))
+    sim.run(state, control, 120)
+    at_120 = world(model, state, 0)
+    sim.run(state, control, 180)
+    waited = world(model, state, 0)
+    for key in at_120:
+        assert np.array_equal(at_120[key], waited[key]), key
+    assert waited["step_index"] == 120 and state.step_index.numpy()[1] == 300
+    state.step_until.assign(np.array([300, 300], dtype=np.int32))
+    sim.run(state, control, 180)
+    released = world(model, state, 0)
+    if device == "cpu":
+        for key in ref:
+            assert np.array_equal(ref[key], released[key]), key
+    else:  # (CUDA: the atomics' order)
+        scale = np.abs(ref["body_q"]).max()
+        assert np.abs(ref["body_q"] - released["body_q"]).max() <= 1e-9 * scale
