@@ -82,8 +82,14 @@ def deferred(workers: int | None = None):
     once; ``then(callback)`` runs callback once they are drawn (at the end of the block). On
     leaving, it waits for every figure."""
     global _deferred
+    import multiprocessing
+
     if _deferred is not None:  # (nested: the outer pool serves)
         yield _deferred
+        return
+    if multiprocessing.current_process().daemon:
+        # a daemonic process (a Dask worker of a sweep) may not start processes: draw here
+        yield None
         return
     pool = _deferred = DeferredPlots(workers)
     try:
