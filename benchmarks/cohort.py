@@ -59,6 +59,7 @@ def main() -> int:
 
     parts = dict.fromkeys(("build", "step", "record", "append", "snapshot", "checkpoint", "plots"), 0.0)
     depth = [0]
+    chunks = [0]  # Simulator.run calls outside building: the chunks, each ended by a status read
 
     def timed(fn, part):
         def wrapper(*a, **k):
@@ -70,6 +71,7 @@ def main() -> int:
                 depth[0] -= 1
                 if depth[0] == 0:
                     parts[part] += time.perf_counter() - t0
+                    chunks[0] += part == "step"
         return wrapper
 
     Runner.build = timed(Runner.build, "build")  # (a batch builds its members with it, then assembles them)
@@ -96,8 +98,10 @@ def main() -> int:
     def taken(total):
         out = {k: round(v, 3) for k, v in parts.items()}
         out["other"] = round(total - sum(parts.values()), 3)
+        out["chunks"] = chunks[0]
         for k in parts:
             parts[k] = 0.0
+        chunks[0] = 0
         return out
 
     taken(0.0)
@@ -140,7 +144,8 @@ def main() -> int:
               f"run: {rec['max_relative_series_difference']:.3g}")
         print(f"{'part (s)':12s} {'one by one':>11s} {'batched':>9s}")
         for k in single_parts:
-            print(f"{k:12s} {single_parts[k]:11.2f} {batched_parts[k]:9.2f}")
+            print(f"{k:12s} {single_parts[k]:11.2f} {batched_parts[k]:9.2f}" if k != "chunks" else
+                  f"{k:12s} {single_parts[k]:11d} {batched_parts[k]:9d}")
         if resolve_device(args.device) == "cpu" and any(d != 0 for d in diffs):
             print("FAIL: on the CPU a batched member must equal its single run bit for bit")
             return 1
