@@ -49,6 +49,26 @@ _STATE_INDEX_OF = {"slot_partner": "body", "slot_bond": "bond", "candidate_partn
 _ROWS_OF = {"n_bodies": "body", "n_nodes": "node", "n_slots": "slot", "n_bond_rows": "bond", "n_cells": "cell"}
 
 
+class HostCopies:
+    """Host copies of the shared arrays, made once per chunk for every world's records: on a GPU
+    each world's view would otherwise copy the whole batch's array to the host for its few rows
+    (20 worlds, 20 copies of every array a record reads). The batch runner forgets them after
+    each chunk of steps, and a view's ``assign`` after it writes. (On the CPU a Warp array's
+    ``numpy()`` is the memory itself, so nothing is copied either way.)"""
+
+    def __init__(self):
+        self._copies: dict[int, tuple] = {}
+
+    def of(self, array) -> np.ndarray:
+        hit = self._copies.get(id(array))
+        if hit is None or hit[0] is not array:
+            hit = self._copies[id(array)] = (array, array.numpy())
+        return hit[1]
+
+    def forget(self) -> None:
+        self._copies.clear()
+
+
 def _starts(models, count) -> np.ndarray:
     return np.concatenate([[0], np.cumsum([count(m) for m in models])]).astype(np.int64)
 
@@ -74,6 +94,7 @@ def batch_models(models) -> "Model":
             raise ValueError(f"world {k} is itself a batch; batch single scenes only")
     b = Model()
     b.members = models
+    b.host = HostCopies()
     b.n_worlds = len(models)
     b.device, b.precision, b.types = first.device, first.precision, first.types
     b.periodic, b.slots, b.options, b.law = first.periodic, first.slots, first.options, first.law
@@ -156,10 +177,10 @@ class _View:
         self.batch, self.array, self.lo, self.hi, self.offset = batch, array, lo, hi, offset
 
     def numpy(self) -> np.ndarray:
-        a = self.array.numpy()[self.lo:self.hi]
+        a = self.batch.host.of(self.array)[self.lo:self.hi]
         if self.offset:
-            a = np.where(a >= 0, a - self.offset, a).astype(a.dtype)
-        return a
+            return np.where(a >= 0, a - self.offset, a).astype(a.dtype)
+        return a.copy()  # (the caller's to change: not the shared copy every world reads)
 
     @property
     def shape(self):
@@ -169,6 +190,7 @@ class _View:
         full = self.array.numpy()
         full[self.lo:self.hi] = np.asarray(values).reshape(full[self.lo:self.hi].shape)
         self.array.assign(wp.array(full, dtype=self.array.dtype, device=self.array.device))
+        self.batch.host.forget()
 
 
 class WorldState:
@@ -210,11 +232,11 @@ class WorldState:
 
     @property
     def step(self) -> int:
-        return int(self.shared.step_index.numpy()[self.world])
+        return int(self.batch.host.of(self.shared.step_index)[self.world])
 
     @property
     def time(self) -> float:
-        return float(self.shared.sim_time.numpy()[self.world])
+        return float(self.batch.host.of(self.shared.sim_time)[self.world])
 
     def _contact_arrays(self) -> dict[str, np.ndarray]:
         from .contacts import FIELDS as CONTACT_FIELDS
@@ -233,8 +255,9 @@ class WorldState:
         """The world's cell lists at its own cell capacity (what its single run stores)."""
         s, k, m = self.batch.starts, self.world, self.model
         cap, own = self.batch.cell_capacity, m.cell_capacity
-        items = self.shared.contacts.cell_items.numpy()[s.cell[k] * cap:s.cell[k + 1] * cap].reshape(-1, cap)
-        counts = self.shared.contacts.cell_count.numpy()[s.cell[k]:s.cell[k + 1]]
+        host = self.batch.host.of
+        items = host(self.shared.contacts.cell_items)[s.cell[k] * cap:s.cell[k + 1] * cap].reshape(-1, cap)
+        counts = host(self.shared.contacts.cell_count)[s.cell[k]:s.cell[k + 1]]
         out = np.zeros((m.n_cells, own), dtype=items.dtype)
         n = min(cap, own)
         out[:, :n] = items[:, :n]
@@ -261,7 +284,7 @@ class WorldState:
     def _own_status(self) -> np.ndarray:
         """The status word as the world's single run has it: its own rebuilds (a batch starts at
         step 0) and, if the bad body is its own, that body."""
-        st = self.shared.status.numpy().copy()
+        st = self.batch.host.of(self.shared.status).copy()
         b = int(st[StatusEntry.BAD_BODY])
         lo, hi = self.batch.starts.body[self.world], self.batch.starts.body[self.world + 1]
         if lo <= b < hi:
@@ -270,7 +293,7 @@ class WorldState:
             # another world's failure: not this one's (its flags go with that world's body)
             st[StatusEntry.FLAGS] &= ~int(Status.NONFINITE | Status.RUNAWAY | Status.DEEP_PENETRATION)
             st[StatusEntry.BAD_BODY] = st[StatusEntry.BAD_STEP] = 0
-        st[StatusEntry.REBUILDS] = int(self.shared.contacts.rebuild_count.numpy()[self.world])
+        st[StatusEntry.REBUILDS] = int(self.batch.host.of(self.shared.contacts.rebuild_count)[self.world])
         return st
 
     def load_arrays(self, arrays) -> None:
@@ -290,9 +313,12 @@ class WorldState:
         start = self.shared.f_sum_start.numpy()
         start[k] = self.step
         self.shared.f_sum_start.assign(wp.array(start, dtype=wp.int32, device=self.batch.device))
+        self.batch.host.forget()
 
     def breakage_events(self) -> dict[str, np.ndarray]:
-        ev = self.shared.breakage_events()
+        host, sh = self.batch.host.of, self.shared
+        n = min(int(host(sh.event_count)[0]), sh.event_bond.shape[0])
+        ev = dict(bond=host(sh.event_bond)[:n], step=host(sh.event_step)[:n], mode=host(sh.event_mode)[:n])
         lo, hi = self.batch.starts.bond[self.world], self.batch.starts.bond[self.world + 1]
         sel = (ev["bond"] >= lo) & (ev["bond"] < hi)
         return dict(bond=(ev["bond"][sel] - lo).astype(ev["bond"].dtype), step=ev["step"][sel], mode=ev["mode"][sel])

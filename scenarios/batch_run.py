@@ -162,7 +162,10 @@ class BatchRunner:
                 self.state.step_until.assign(until.astype(np.int32))
                 n = max(pending.values())
                 try:
-                    self.sim.run(self.state, self.control, n)
+                    try:
+                        self.sim.run(self.state, self.control, n)
+                    finally:
+                        self.model.host.forget()  # (the records read the new state, once for all worlds)
                     for k in pending:
                         pending[k] = 0
                 except InstabilityError as exc:
