@@ -138,6 +138,11 @@ def test_cohort_cli_runs_the_members_batched(tmp_path):
     for case in ("case_000_seed=0", "case_001_seed=1"):
         a = (tmp_path / "batched" / case / "series.csv").read_text()
         assert a == (tmp_path / "single" / case / "series.csv").read_text()
+        # the batch's figures came from worker processes: the same files, and summary.json after them
+        for png in ("stress_strain.png", "damage_strain.png", "disc_final.png"):
+            fa, fb = tmp_path / "batched" / case / png, tmp_path / "single" / case / png
+            assert fa.stat().st_size > 1000 and fa.read_bytes() == fb.read_bytes(), png
+            assert fa.stat().st_mtime <= (tmp_path / "batched" / case / "summary.json").stat().st_mtime
     sa = json.loads((tmp_path / "batched" / "cohort_stats.json").read_text())
     sb = json.loads((tmp_path / "single" / "cohort_stats.json").read_text())
     assert sa["values"]["diametral_strength_pa"] == sb["values"]["diametral_strength_pa"]
