@@ -67,10 +67,18 @@ def _write_attrs(group: h5py.Group, config: Mapping) -> None:
 
 
 class _Element:
-    """A time-dependent H5MD element: step, time and value grow together."""
+    """A time-dependent H5MD element: step, time and value grow together.
+
+    It keeps its three datasets and its length and last step: h5py's lookups cost tens of
+    microseconds each, and a run file's series elements are appended to thousands of times
+    (the series of a tiny disc cost 1 ms a row, mostly in them). Only this object writes them
+    while the file is open."""
 
     def __init__(self, group: h5py.Group):
         self.group = group
+        self._ds = {name: group[name] for name in ("step", "time", "value")}
+        self._n = self._ds["step"].shape[0]
+        self._last = int(self._ds["step"][self._n - 1]) if self._n else None
 
     @classmethod
     def create(cls, parent: h5py.Group, name: str, sample_shape: tuple, dtype, unit: str,
@@ -90,23 +98,27 @@ class _Element:
         return cls(g)
 
     def __len__(self) -> int:
-        return self.group["step"].shape[0]
+        return self._n
 
     def last_step(self) -> int | None:
-        n = len(self)
-        return int(self.group["step"][n - 1]) if n else None
+        return self._last
 
     def append(self, steps, times, values) -> None:
         steps, times = np.asarray(steps, np.int64), np.asarray(times, np.float64)
-        n, k = len(self), len(steps)
+        n, k = self._n, len(steps)
+        if k == 0:
+            return
         for name, data in (("step", steps), ("time", times), ("value", values)):
-            ds = self.group[name]
+            ds = self._ds[name]
             ds.resize(n + k, axis=0)
             ds[n:] = data
+        self._n, self._last = n + k, int(steps[-1])
 
     def truncate(self, keep: int) -> None:
-        for name in ("step", "time", "value"):
-            self.group[name].resize(keep, axis=0)
+        for ds in self._ds.values():
+            ds.resize(keep, axis=0)
+        self._n = keep
+        self._last = int(self._ds["step"][keep - 1]) if keep else None
 
 
 class RunFile:
@@ -125,6 +137,7 @@ class RunFile:
         self.flush_every = int(flush_every)
         self._buffer: dict[str, list[tuple[int, float, float]]] = {}
         self._units: dict[str, str] = {}
+        self._elements: dict[str, _Element] = {}  # the series' elements, opened once
         self._rows = 0
         if _file is not None:
             self.f = _file
@@ -246,17 +259,25 @@ class RunFile:
         rows = self._buffer.get(name)
         if rows:
             return rows[-1][0]
-        obs = self.f["observables"]
-        return _Element(obs[name]).last_step() if name in obs else None
+        el = self._series_element(name)
+        return el.last_step() if el is not None else None
+
+    def _series_element(self, name: str, create: bool = False) -> "_Element | None":
+        el = self._elements.get(name)
+        if el is None:
+            obs = self.f["observables"]
+            if name not in obs:
+                if not create:
+                    return None
+                _Element.create(obs, name, (), np.float64, self._units[name])
+            el = self._elements[name] = _Element(obs[name])
+        return el
 
     def _flush_series(self) -> None:
-        obs = self.f["observables"]
         for name, rows in self._buffer.items():
             if not rows:
                 continue
-            if name not in obs:
-                _Element.create(obs, name, (), np.float64, self._units[name])
-            el = _Element(obs[name])
+            el = self._series_element(name, create=True)
             rows = self._merge_same_steps(name, el, rows)
             steps, times, vals = (np.array(c) for c in zip(*rows)) if rows else ([], [], [])
             if len(steps):
