@@ -60,7 +60,7 @@ def grid_struct(precision: str):
 
 
 @functools.cache
-def build(precision: str, periodic: bool):
+def build(precision: str, periodic: bool, batched: bool = False):
     T = types_for(precision)
     S = structs_for(precision)
     Grid, _ = grid_struct(precision)
@@ -71,8 +71,9 @@ def build(precision: str, periodic: bool):
         """Raise the rebuild flag when a body has moved more than half the skin since the build."""
         b = wp.tid()
         w = bodies.world[b]
-        if waits(info, w):
-            return  # (a waiting world does not move; its flag stays for its next step)
+        if wp.static(batched):
+            if waits(info, w):
+                return  # (a waiting world does not move; its flag stays for its next step)
         layout = grid.layout[w]
         q = body_q[b]
         q0 = grid.build_q[b]
@@ -160,7 +161,7 @@ def launch(model, state, record: bool = False) -> list:
 
     Returns the recorded launch commands when ``record`` (the Simulator replays them), else [].
     """
-    check, clear, binning = build(model.precision, model.periodic)
+    check, clear, binning = build(model.precision, model.periodic, model.n_worlds > 1)
     grid = state.contacts.grid_data()
     d = model.data
     body_q = state.body_q

@@ -62,7 +62,7 @@ def law_struct(precision: str):
 
 
 @functools.cache
-def build(precision: str, bonded: bool):
+def build(precision: str, bonded: bool, batched: bool = False):
     T = types_for(precision)
     S = structs_for(precision)
     Candidates = candidates_struct(precision)
@@ -256,8 +256,9 @@ def build(precision: str, bonded: bool):
         bodies_inv_mass = bodies.inv_mass
         a = contour.node_body[i]
         w = bodies.world[a]  # the node's world: its constants and its time step
-        if waits(info, w):
-            return
+        if wp.static(batched):
+            if waits(info, w):
+                return
         law = laws[w]
         dt = dts[w]
         slots = law.slots
@@ -401,7 +402,7 @@ def build(precision: str, bonded: bool):
 def launch(model, state, dt, record: bool = False) -> list:
     """Evaluate the law on every node's candidates and add the pair forces (one launch); dt:
     the time step of each world, s (a device array)."""
-    kern = build(model.precision, model.bonded)
+    kern = build(model.precision, model.bonded, model.n_worlds > 1)
     c = state.contacts
     inputs = [model.data.contour, model.data.bodies, state.bonds_data(), model.data.laws, dt,
               state.body_data(), state.frames_data(), c.candidates_data(), c.slots_data(), state.log_data(),

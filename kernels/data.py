@@ -126,8 +126,9 @@ def fill(instance, **values):
 @wp.func
 def waits(info: Any, w: int):
     """World w has reached the step its batch told it to stop at: it is frozen this step (no
-    detection, force, motion or clock), while the other worlds of the batch catch up. A single
-    scene never waits (its limit is the largest int32)."""
+    detection, force, motion or clock), while the other worlds of the batch catch up. Only the
+    batched variants of the kernels ask (``batched`` in their builds): a single scene pays
+    nothing for it."""
     return info.step_index[w] >= info.step_until[w]
 
 

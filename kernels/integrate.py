@@ -57,7 +57,7 @@ def control_structs(precision: str):
 
 
 @functools.cache
-def build(precision: str, periodic: bool):
+def build(precision: str, periodic: bool, batched: bool = False):
     T = types_for(precision)
     S = structs_for(precision)
     Grid, _ = grid_struct(precision)
@@ -127,8 +127,9 @@ def build(precision: str, periodic: bool):
                   body: S.BodyState, info: S.StepInfo):
         b = wp.tid()
         w = bodies.world[b]
-        if waits(info, w):
-            return
+        if wp.static(batched):
+            if waits(info, w):
+                return
         motion = motions[w]
         dt = dts[w]
         f = body.f[b]
@@ -174,8 +175,9 @@ def build(precision: str, periodic: bool):
         waits keeps all of them as they are)."""
         rebuilt = int(0)
         for w in range(dts.shape[0]):
-            if waits(info, w):
-                continue
+            if wp.static(batched):
+                if waits(info, w):
+                    continue
             if grid.rebuild_flag[w] != 0:
                 rebuilt = 1
                 grid.rebuild_count[w] = grid.rebuild_count[w] + 1
@@ -191,7 +193,7 @@ def build(precision: str, periodic: bool):
 def launch(model, state, control, dt, record: bool = False) -> list:
     """Integrate the bodies, move the node frames and finish the step (three launches); dt: the
     time step of each world, s (a device array)."""
-    integ, frames_kernel, finish = build(model.precision, model.periodic)
+    integ, frames_kernel, finish = build(model.precision, model.periodic, model.n_worlds > 1)
     s_dt = dt
     frames = state.frames_data()
     args = [

@@ -69,7 +69,7 @@ def detection_struct(precision: str):
 
 
 @functools.cache
-def build(precision: str, periodic: bool):
+def build(precision: str, periodic: bool, batched: bool = False):
     T = types_for(precision)
     S = structs_for(precision)
     Grid, GridLayout = grid_struct(precision)
@@ -209,8 +209,9 @@ def build(precision: str, periodic: bool):
         i = wp.tid()
         a = contour.node_body[i]
         w = bodies.world[a]  # the node's world: its cells list only that world's segments
-        if waits(info, w):
-            return
+        if wp.static(batched):
+            if waits(info, w):
+                return
         det = detections[w]
         slots = det.slots
         base = i * slots
@@ -332,7 +333,7 @@ def build(precision: str, periodic: bool):
 
 def launch(model, state, record: bool = False) -> list:
     """Find this step's contact candidates of every node (one launch, one thread per node)."""
-    kern = build(model.precision, model.periodic)
+    kern = build(model.precision, model.periodic, model.n_worlds > 1)
     c = state.contacts
     inputs = [model.data.contour, model.data.bodies, state.bonds_data(), c.grid_data(), model.data.detections,
               state.body_q, state.frames_data(), c.slots_data(), c.candidates_data(), state.log_data(),

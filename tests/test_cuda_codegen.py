@@ -15,11 +15,12 @@ from gouge_warp.kernels import broadphase, contact_law, integrate, narrowphase
 
 def _variants():
     kernels = []
-    for precision, periodic in itertools.product(("float64", "float32"), (False, True)):
-        kernels += list(broadphase.build(precision, periodic)) + [narrowphase.build(precision, periodic)]
-        kernels += list(integrate.build(precision, periodic))
-    for precision, bonded in itertools.product(("float64", "float32"), (False, True)):
-        kernels.append(contact_law.build(precision, bonded))
+    # (batched: the variant of a batch of worlds, whose kernels skip a world that waits)
+    for precision, periodic, batched in itertools.product(("float64", "float32"), (False, True), (False, True)):
+        kernels += list(broadphase.build(precision, periodic, batched)) + [narrowphase.build(precision, periodic, batched)]
+        kernels += list(integrate.build(precision, periodic, batched))
+    for precision, bonded, batched in itertools.product(("float64", "float32"), (False, True), (False, True)):
+        kernels.append(contact_law.build(precision, bonded, batched))
     return kernels
 
 
