@@ -251,7 +251,9 @@ case "${1:-main}" in
     # not finished, unless it is still going)
     start_sweeps
     # AGREE=1: the quick Brazilian disc and the small shear on this device, one after the other, to
-    # compare with the same runs on the CPU (benchmarks/device_agreement.py; timing does not matter)
+    # compare with the same runs on the CPU (benchmarks/device_agreement.py; timing does not matter;
+    # the CPU's are in benchmarks/results/agreement/, made at f7c31e6, whose physics c981a34 keeps
+    # bit for bit on the CPU: compare_paths)
     if [ -n "${AGREE:-}" ]; then
       setsid nohup bash -c "python3 -m gouge_warp run brazilian --device $DEV --set vtk=false \
         --out $RUNS/$DEV-brazilian-quick --quiet > $RUNS/agree.out 2>&1; python3 -m gouge_warp run shear \
