@@ -10,9 +10,13 @@
 # then ... gpu_session.sh resume (same warm machine) to continue them. A partial run of an earlier
 # session: call `stage-runs` (carry .gpu/runs), then CONTINUE="shear" ... gpu_session.sh continue
 # (NEW="brazilian" starts that reference beside it, RUN_TESTS=1 runs the CUDA tests beside both).
-# The next session's batch (2026-12-17's note): a1, a2, stage-runs, then
-#   CONTINUE=shear NEW=brazilian SWEEPS=brazilian_loading_rate_reference RUN_TESTS=1 RESTART=1 AGREE=1
-#   TESTS_T=300 REF_WALL=1100 MAIN_END=560 ... continue
+# The next session's batch (2026-12-17 15:31 session's note; that session got no machine in eight
+# tries, 1260 s of its budget gone to refusals): a1, a2, stage-runs (each a few seconds), then
+#   CONTINUE=shear NEW=brazilian RUN_TESTS=1 RESTART=1 AGREE=1 TESTS_T=300 REF_WALL=1100
+#   MAIN_END=560 ... continue       (carry .gpu/b; the shear ~12 min of an idle GPU, the Brazilian
+#   reference ~11-14 min), then ... resume (the same warm machine; SWEEPS=brazilian_loading_rate_reference
+#   if time is left), and last TP_N="1000 16000 64000 250000" TP_T=240 COHORT_N=20 ... bench
+#   (throughput and the cohort want the GPU to themselves: after the runs have stopped).
 #   (carry .gpu/b), then ... resume (the same warm machine) and ... bench. Costs measured on an H100
 # (old law, RESULTS.md): shear reference ~15 min, oedometer ~4 min, Brazilian at 1 mm/s ~14 min,
 # each alone; with 30 device minutes a lease holds the shear and the oedometer (refs, then one
