@@ -17,7 +17,7 @@
 #   reference ~11-14 min), then ... resume (the same warm machine; SWEEPS=brazilian_loading_rate_reference
 #   if time is left), and last TP_N="1000 16000 64000 250000" TP_T=240 COHORT_N=20 ... bench
 #   (throughput and the cohort want the GPU to themselves: after the runs have stopped).
-#   (carry .gpu/b), then ... resume (the same warm machine) and ... bench. Costs measured on an H100
+# Costs measured on an H100
 # (old law, RESULTS.md): shear reference ~15 min, oedometer ~4 min, Brazilian at 1 mm/s ~14 min,
 # each alone; with 30 device minutes a lease holds the shear and the oedometer (refs, then one
 # resume), the Brazilian in the next. A later session resumes a run from its packed folder and
