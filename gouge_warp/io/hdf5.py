@@ -137,7 +137,7 @@ class RunFile:
         self.flush_every = int(flush_every)
         self._buffer: dict[str, list[tuple[int, float, float]]] = {}
         self._units: dict[str, str] = {}
-        self._elements: dict[str, _Element] = {}  # the series' elements, opened once
+        self._elements: dict[str, _Element] = {}  # the elements written so far, by path, opened once
         self._rows = 0
         if _file is not None:
             self.f = _file
@@ -259,25 +259,28 @@ class RunFile:
         rows = self._buffer.get(name)
         if rows:
             return rows[-1][0]
-        el = self._series_element(name)
+        el = self._element("observables", name)
         return el.last_step() if el is not None else None
 
-    def _series_element(self, name: str, create: bool = False) -> "_Element | None":
-        el = self._elements.get(name)
+    def _element(self, parent: str, name: str, create: tuple | None = None) -> "_Element | None":
+        """The element ``name`` of the group at path ``parent``, opened once; made with
+        ``create`` = (sample_shape, dtype, unit, compress) if it does not exist (else None)."""
+        key = f"{parent}/{name}"
+        el = self._elements.get(key)
         if el is None:
-            obs = self.f["observables"]
-            if name not in obs:
-                if not create:
+            group = self.f[parent]
+            if name not in group:
+                if create is None:
                     return None
-                _Element.create(obs, name, (), np.float64, self._units[name])
-            el = self._elements[name] = _Element(obs[name])
+                _Element.create(group, name, *create)
+            el = self._elements[key] = _Element(group[name])
         return el
 
     def _flush_series(self) -> None:
         for name, rows in self._buffer.items():
             if not rows:
                 continue
-            el = self._series_element(name, create=True)
+            el = self._element("observables", name, ((), np.float64, self._units[name], False))
             rows = self._merge_same_steps(name, el, rows)
             steps, times, vals = (np.array(c) for c in zip(*rows)) if rows else ([], [], [])
             if len(steps):
@@ -332,11 +335,11 @@ class RunFile:
         bodies = self.f["particles"].require_group("bodies")
         self._box(bodies, model)
         for name, (value, unit) in samples.items():
-            self._append_sample(bodies, name, np.asarray(value), unit, step, time, model.n_bodies)
+            self._append_sample("particles/bodies", name, np.asarray(value), unit, step, time, model.n_bodies)
         if model.n_bonds:  # (HDF5 cannot chunk a zero-length axis)
             intact = np.array(state.bond_intact.numpy())[: model.n_bonds].astype(np.int8)
-            self._append_sample(self.f["connectivity"], "bond_intact", intact, "1", step, time, model.n_bonds)
-        return len(_Element(bodies["position"])) - 1
+            self._append_sample("connectivity", "bond_intact", intact, "1", step, time, model.n_bonds)
+        return len(self._element("particles/bodies", "position")) - 1
 
     @staticmethod
     def _box(bodies: h5py.Group, model) -> None:
@@ -351,14 +354,11 @@ class RunFile:
         box.create_dataset("edges", data=edges).attrs["unit"] = "m"
         box.create_dataset("offset", data=lo).attrs["unit"] = "m"
 
-    @staticmethod
-    def _append_sample(group, name, value, unit, step, time, n_rows) -> None:
+    def _append_sample(self, parent: str, name, value, unit, step, time, n_rows) -> None:
         if value.shape[:1] != (n_rows,):
             raise ValueError(f"snapshot field {name!r} must have {n_rows} rows, got shape {value.shape}")
-        if name not in group:
-            dtype = np.int8 if value.dtype == np.int8 else np.float64
-            _Element.create(group, name, value.shape, dtype, unit, compress=True)
-        _Element(group[name]).append([step], [time], value[None])
+        dtype = np.int8 if value.dtype == np.int8 else np.float64
+        self._element(parent, name, (value.shape, dtype, unit, True)).append([step], [time], value[None])
 
     # -- breakage log ---------------------------------------------------------------------------
     def write_events(self, events: Mapping[str, np.ndarray], model, *, dt: float | None = None) -> int:
