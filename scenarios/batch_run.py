@@ -7,8 +7,8 @@ step, so the members' record intervals differ in steps: each chunk lets every ru
 the steps to its next record, and a world that gets there first waits, frozen (``step_until``:
 no detection, force, motion or clock for it), until the last one does; then every member takes
 its record (the Runner's own pieces: ``_next_chunk``, ``_after_chunk``, ``_end``). A member whose scene is done
-(or stopped at a limit) has its walls stopped and its servos released, and idles beside the
-others until the last one ends: what it does then is written nowhere.
+(or stopped at a limit) waits for good, frozen beside the others, until the last one ends or the
+ended ones are dropped from the batch (``_shrink``).
 
 A member's checkpoints are those of its single run (its own numbering), so a member stopped at
 ``max_wall_time_s`` continues alone with ``gouge-warp resume``. A member that blows up (a
@@ -142,7 +142,6 @@ class BatchRunner:
                 continue
             if n is None:
                 results[k] = r._end()
-                self._idle(k)
             else:
                 pending[k] = chunk[k] = n
                 live.append(k)
@@ -198,7 +197,6 @@ class BatchRunner:
                     except Exception as exc:  # noqa: BLE001
                         self._member_failed(k, exc, results)
                     del pending[k]
-                    self._idle(k)
                 self._shrink(pending)
         except BaseException as exc:
             # a failure of the shared step (a status flag): every member still running ends here
@@ -234,18 +232,6 @@ class BatchRunner:
         idle_nodes = sum(int(s.node[w + 1] - s.node[w]) for w in idle)
         if 4 * idle_nodes >= self.model.n_nodes:
             self._without(None, pending)
-
-    def _idle(self, k: int) -> None:
-        """A member that has ended: its walls stop and its servos let go, so that it idles
-        quietly (nothing of it is recorded any more) while the others go on."""
-        if k not in self.members:
-            return  # (not in the batch any more)
-        w = self.members.index(k)
-        m, c = self.model, self.control
-        lo, hi = m.starts.body[w], m.starts.body[w + 1]
-        c.wall_velocity_np[lo:hi] = 0.0
-        c.wall_mode_np[lo:hi] = 0
-        c.push()
 
 
 def run_batched(scenes, outs, progress: bool | None = None) -> list:

@@ -53,11 +53,10 @@ class DeferredPlots:
             sys.modules["__main__"] = main
         return Path(path)
 
-    def finish(self, cancel: bool = False) -> list[tuple[Path, BaseException]]:
-        """Wait for every figure, then run the callbacks; returns the figures that failed (they are
-        logged; what waited on them is done all the same: the figures are derived from files that
-        are complete, series.csv and run.h5)."""
-        failed = []
+    def finish(self, cancel: bool = False) -> None:
+        """Wait for every figure, then run the callbacks. A figure that fails is logged, and what
+        waited on it is done all the same: the figures are derived from files that are complete,
+        series.csv and run.h5."""
         try:
             for path, fut in self.jobs:
                 if cancel:
@@ -67,13 +66,11 @@ class DeferredPlots:
                     fut.result()
                 except Exception as exc:  # noqa: BLE001 - one figure must not lose the others
                     log.warning("plot %s failed: %s", path, exc)
-                    failed.append((path, exc))
         finally:
             self.executor.shutdown(wait=True, cancel_futures=cancel)
         if not cancel:
             for callback in self.after:
                 callback()
-        return failed
 
 
 @contextlib.contextmanager
