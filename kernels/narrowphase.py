@@ -69,7 +69,12 @@ def detection_struct(precision: str):
 
 
 @functools.cache
-def build(precision: str, periodic: bool, batched: bool = False):
+def build(precision: str, periodic: bool, batched: bool = False, slots: int = 4, bonded: bool = True):
+    """The narrowphase kernel of one variant. ``slots`` (contact slots per node) is compiled in,
+    so the loops over a node's slots unroll (Warp's dynamic ``range`` loop costs more than the
+    work in these short loops on the CPU); ``bonded=False`` (a model without bonds) drops the
+    bond lookups and the LOST-bond check."""
+    SLOTS = int(slots)
     T = types_for(precision)
     S = structs_for(precision)
     Grid, GridLayout = grid_struct(precision)
@@ -93,25 +98,26 @@ def build(precision: str, periodic: bool, batched: bool = False):
     @wp.func
     def known_partner(slot_partner: wp.array(dtype=wp.int32), slot_gap: wp.array(dtype=scalar),
                       slot_bond: wp.array(dtype=wp.int32), bond_intact: wp.array(dtype=wp.int32),
-                      bond_segment: wp.array(dtype=wp.int32), base: int, b: int, slots: int,
+                      bond_segment: wp.array(dtype=wp.int32), base: int, b: int,
                       new_contact_limit: scalar, penetration_limit: scalar):
         """What last step's history says about partner b: the deepest gap a candidate may have
         (a known contact may deepen slowly, a new one must start shallow), and the segment of
         an intact bond with b (-1: none)."""
         floor = -new_contact_limit
         own_segment = int(-1)
-        for m in range(slots):
+        for m in range(wp.static(SLOTS)):
             if slot_partner[base + m] == b:
                 floor = wp.max(-penetration_limit, wp.min(slot_gap[base + m], scalar(0.0)) - new_contact_limit)
-                pb = slot_bond[base + m]
-                if pb >= 0:
-                    if bond_intact[pb] != 0:
-                        own_segment = bond_segment[pb]
+                if wp.static(bonded):
+                    pb = slot_bond[base + m]
+                    if pb >= 0:
+                        if bond_intact[pb] != 0:
+                            own_segment = bond_segment[pb]
         return floor, own_segment
 
     @wp.func
     def open_slot(cand_partner: wp.array(dtype=wp.int32), cand_score: wp.array(dtype=scalar), base: int, b: int,
-                  n_found: int, score: scalar, slots: int):
+                  n_found: int, score: scalar):
         """This partner's candidate slot (opened if new, with a score any segment beats), or -1
         when the node's slots are full; returns (slot, n_found)."""
         slot = int(-1)
@@ -119,7 +125,7 @@ def build(precision: str, periodic: bool, batched: bool = False):
             if cand_partner[base + k] == b:
                 slot = k
         if slot < 0:
-            if n_found < slots:
+            if n_found < wp.static(SLOTS):
                 slot = n_found
                 n_found = n_found + 1
                 cand_partner[base + slot] = b
@@ -154,7 +160,7 @@ def build(precision: str, periodic: bool, batched: bool = False):
                       slot_tangential: wp.array(dtype=scalar), slot_lc: wp.array(dtype=scalar),
                       slot_wedge: wp.array(dtype=wp.int32), slot_gap: wp.array(dtype=scalar),
                       slot_bond: wp.array(dtype=wp.int32), bond_intact: wp.array(dtype=wp.int32), base: int,
-                      n_found: int, slots: int):
+                      n_found: int):
         """Copy last step's tangential gap, contact length and wedge half (loaded contacts
         only) and intact bond of the same partner into this step's candidates."""
         for k in range(n_found):
@@ -163,24 +169,25 @@ def build(precision: str, periodic: bool, batched: bool = False):
             cand_wedge[base + k] = 0
             cand_bond[base + k] = -1
             b = cand_partner[base + k]
-            for m in range(slots):
+            for m in range(wp.static(SLOTS)):
                 if slot_partner[base + m] == b:
                     cand_tangential[base + k] = slot_tangential[base + m]
                     if slot_gap[base + m] < scalar(0.0):
                         # a loaded contact keeps its contact length (see contact_law.py)
                         cand_lc[base + k] = slot_lc[base + m]
                         cand_wedge[base + k] = slot_wedge[base + m]
-                    bond = slot_bond[base + m]
-                    if bond >= 0:
-                        if bond_intact[bond] != 0:
-                            cand_bond[base + k] = bond
+                    if wp.static(bonded):
+                        bond = slot_bond[base + m]
+                        if bond >= 0:
+                            if bond_intact[bond] != 0:
+                                cand_bond[base + k] = bond
 
     @wp.func
     def break_lost_bonds(cand_bond: wp.array(dtype=wp.int32), slot_partner: wp.array(dtype=wp.int32),
                          slot_bond: wp.array(dtype=wp.int32), bond_intact: wp.array(dtype=wp.int32), log: S.EventLog,
-                         base: int, n_found: int, slots: int, step: int, status: wp.array(dtype=wp.int32)):
+                         base: int, n_found: int, step: int, status: wp.array(dtype=wp.int32)):
         """An intact bond whose contact was not found this step is broken for good (LOST)."""
-        for m in range(slots):
+        for m in range(wp.static(SLOTS)):
             bond = slot_bond[base + m]
             if slot_partner[base + m] >= 0 and bond >= 0:
                 if bond_intact[bond] != 0:
@@ -213,9 +220,8 @@ def build(precision: str, periodic: bool, batched: bool = False):
             if waits(info, w):
                 return
         det = detections[w]
-        slots = det.slots
-        base = i * slots
-        for k in range(slots):
+        base = i * wp.static(SLOTS)
+        for k in range(wp.static(SLOTS)):
             cand.partner[base + k] = -1
         kin_a = bodies.kinematic[a]
         qa = body_q[a]
@@ -255,7 +261,7 @@ def build(precision: str, periodic: bool, batched: bool = False):
             if b != known_b:
                 qb = body_q[b]
                 floor, own_segment = known_partner(history.partner, history.gap, history.bond, bonds.intact,
-                                                   bonds.segment, base, b, slots, det.new_contact_limit,
+                                                   bonds.segment, base, b, det.new_contact_limit,
                                                    det.penetration_limit)
                 known_b = b
                 out_of_reach = beyond_reach(qa, qb, arm_a, bodies.radius[b], floor, own_segment, det)
@@ -302,7 +308,7 @@ def build(precision: str, periodic: bool, batched: bool = False):
             if gap < floor:
                 continue
             score = wp.abs(gap) + det.tie_eps * seg_len * (scalar(1.0) + facing)
-            slot, n_found = open_slot(cand.partner, cand_score, base, b, n_found, score, slots)
+            slot, n_found = open_slot(cand.partner, cand_score, base, b, n_found, score)
             if slot < 0:
                 overflow = overflow + 1
             if slot >= 0:
@@ -324,16 +330,17 @@ def build(precision: str, periodic: bool, batched: bool = False):
             wp.atomic_max(info.status, StatusEntry.NEEDED_SLOTS, n_found + overflow)
         carry_history(cand.partner, cand.tangential, cand.lc, cand.wedge, cand.bond, history.partner,
                       history.tangential, history.lc, history.wedge, history.gap, history.bond, bonds.intact, base,
-                      n_found, slots)
-        break_lost_bonds(cand.bond, history.partner, history.bond, bonds.intact, log, base, n_found, slots,
-                         info.step_index[w], info.status)
+                      n_found)
+        if wp.static(bonded):
+            break_lost_bonds(cand.bond, history.partner, history.bond, bonds.intact, log, base, n_found,
+                             info.step_index[w], info.status)
 
     return narrowphase
 
 
 def launch(model, state, record: bool = False) -> list:
     """Find this step's contact candidates of every node (one launch, one thread per node)."""
-    kern = build(model.precision, model.periodic, model.n_worlds > 1)
+    kern = build(model.precision, model.periodic, model.n_worlds > 1, model.slots, model.bonded)
     c = state.contacts
     inputs = [model.data.contour, model.data.bodies, state.bonds_data(), c.grid_data(), model.data.detections,
               state.body_q, state.frames_data(), c.slots_data(), c.candidates_data(), state.log_data(),

@@ -17,7 +17,8 @@ def _variants():
     kernels = []
     # (batched: the variant of a batch of worlds, whose kernels skip a world that waits)
     for precision, periodic, batched in itertools.product(("float64", "float32"), (False, True), (False, True)):
-        kernels += list(broadphase.build(precision, periodic, batched)) + [narrowphase.build(precision, periodic, batched)]
+        kernels += list(broadphase.build(precision, periodic, batched))
+        kernels += [narrowphase.build(precision, periodic, batched, 4, bonded) for bonded in (False, True)]
         kernels += list(integrate.build(precision, periodic, batched))
     for precision, bonded, batched in itertools.product(("float64", "float32"), (False, True), (False, True)):
         kernels.append(contact_law.build(precision, bonded, batched))
