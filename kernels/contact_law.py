@@ -62,7 +62,10 @@ def law_struct(precision: str):
 
 
 @functools.cache
-def build(precision: str, bonded: bool, batched: bool = False):
+def build(precision: str, bonded: bool, batched: bool = False, slots: int = 4):
+    """The law kernel of one variant; ``slots`` (contact slots per node) is compiled in, so the
+    loops over a node's slots unroll (see narrowphase.build)."""
+    SLOTS = int(slots)
     T = types_for(precision)
     S = structs_for(precision)
     Candidates = candidates_struct(precision)
@@ -72,18 +75,17 @@ def build(precision: str, bonded: bool, batched: bool = False):
     # (The hot helpers take arrays, not structs: a wp.func receives its arguments by value, and
     # a struct of ten arrays copied for every slot cost the law a fifth of its time on the CPU.)
     @wp.func
-    def sees(cand_partner: wp.array(dtype=wp.int32), node: int, slots: int, b: int):
+    def sees(cand_partner: wp.array(dtype=wp.int32), node: int, b: int):
         """1 when ``node`` has body b among this step's contact candidates (within detection)."""
         found = int(0)
-        for k in range(slots):
-            if cand_partner[node * slots + k] == b:
+        for k in range(wp.static(SLOTS)):
+            if cand_partner[node * wp.static(SLOTS) + k] == b:
                 found = 1
         return found
 
     @wp.func
     def free_contact_length(carried_lc: scalar, carried_wedge: int, cand_partner: wp.array(dtype=wp.int32),
-                            node_prev: int, node_next: int, len_prev: scalar, len_next: scalar, slots: int,
-                            b: int):
+                            node_prev: int, node_next: int, len_prev: scalar, len_next: scalar, b: int):
         """Contact length of a free contact, m, and the half it leaves out (1 previous, 2 next,
         0 none): the halves of P's segments that face the partner (a neighbour node that sees
         the same partner marks its segment as facing; none or both: both halves, a corner
@@ -93,8 +95,8 @@ def build(precision: str, bonded: bool, batched: bool = False):
         lc_free = carried_lc
         wedge = carried_wedge
         if lc_free <= scalar(0.0):
-            f_prev = sees(cand_partner, node_prev, slots, b)
-            f_next = sees(cand_partner, node_next, slots, b)
+            f_prev = sees(cand_partner, node_prev, b)
+            f_next = sees(cand_partner, node_next, b)
             lc_free = scalar(0.5) * (len_prev + len_next)
             wedge = 0
             if f_prev + f_next == 1:
@@ -261,7 +263,6 @@ def build(precision: str, bonded: bool, batched: bool = False):
                 return
         law = laws[w]
         dt = dts[w]
-        slots = law.slots
         ip = contour.node_prev[i]
         inx = contour.node_next[i]
         len_prev = seg_length[ip]
@@ -269,8 +270,8 @@ def build(precision: str, bonded: bool, batched: bool = False):
         arm_a = frames_offset[i]
         qda = body_qd[a]
         zero = scalar(0.0)
-        for k in range(slots):
-            slot = i * slots + k
+        for k in range(wp.static(SLOTS)):
+            slot = i * wp.static(SLOTS) + k
             b = cand_partner[slot]
             if b < 0:  # an empty slot
                 # An empty slot (partner -1) always holds these reset values (the initial slots
@@ -290,7 +291,7 @@ def build(precision: str, bonded: bool, batched: bool = False):
                 continue
             history_partner[slot] = b
             lc_free, wedge = free_contact_length(cand_lc[slot], cand_wedge[slot], cand_partner, ip, inx, len_prev,
-                                                 len_next, slots, b)
+                                                 len_next, b)
             lc = lc_free
             gap = cand_gap[slot]
             n = cand_normal[slot]
@@ -402,7 +403,7 @@ def build(precision: str, bonded: bool, batched: bool = False):
 def launch(model, state, dt, record: bool = False) -> list:
     """Evaluate the law on every node's candidates and add the pair forces (one launch); dt:
     the time step of each world, s (a device array)."""
-    kern = build(model.precision, model.bonded, model.n_worlds > 1)
+    kern = build(model.precision, model.bonded, model.n_worlds > 1, model.slots)
     c = state.contacts
     inputs = [model.data.contour, model.data.bodies, state.bonds_data(), model.data.laws, dt,
               state.body_data(), state.frames_data(), c.candidates_data(), c.slots_data(), state.log_data(),

@@ -121,7 +121,7 @@ def build(precision: str, periodic: bool, batched: bool = False, slots: int = 4,
         """This partner's candidate slot (opened if new, with a score any segment beats), or -1
         when the node's slots are full; returns (slot, n_found)."""
         slot = int(-1)
-        for k in range(n_found):
+        for k in range(wp.static(SLOTS)):  # (slots past n_found hold -1, never a body)
             if cand_partner[base + k] == b:
                 slot = k
         if slot < 0:
@@ -251,8 +251,11 @@ def build(precision: str, periodic: bool, batched: bool = False, slots: int = 4,
         floor = scalar(0.0)
         own_segment = int(-1)
         out_of_reach = int(0)
-        for j in range(n_items):
+        # (a while loop: Warp's dynamic range() iterator cost more than the rejected items' work)
+        j = int(0)
+        while j < n_items:
             seg = cell_items[cell * capacity + j]
+            j = j + 1
             b = node_body[seg]
             if b == a:
                 continue
