@@ -57,7 +57,7 @@ def _inner(args) -> int:
         for cmd in cmds:
             cmd.launch()
     subprocess.run(["callgrind_control", "-i", "off", pid], check=True, capture_output=True)
-    kernel = KERNEL_OF[args.stage]
+    kernel = args.kernel or KERNEL_OF[args.stage]
     launch = next(c for c in cmds if kernel in c.kernel.key)
     source = sys.modules[launch.kernel.func.__module__].__file__  # the tree that ran
     Path(args.meta).write_text(repr({"cache": str(wp.config.kernel_cache_dir), "module": launch.kernel.module.name,
@@ -203,6 +203,8 @@ def main() -> int:
     ap.add_argument("--preset", default=None)
     ap.add_argument("--n", type=int, default=1000, help="bodies of the packing")
     ap.add_argument("--stage", choices=tuple(KERNEL_OF), default="narrowphase")
+    ap.add_argument("--kernel", default=None, help="which of the stage's kernels (default: its main one, "
+                    "e.g. update_node_frames or finish_step for the integrate stage)")
     ap.add_argument("--steps", type=int, default=300)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--top", type=int, default=25)
@@ -220,7 +222,8 @@ def main() -> int:
         cmd = ["valgrind", "--tool=callgrind", "--instr-atstart=no", "--dump-instr=yes",
                f"--callgrind-out-file={out}", sys.executable, __file__, "--inner", "--meta", str(meta),
                "--scene", args.scene, "--n", str(args.n), "--stage", args.stage, "--steps", str(args.steps),
-               "--repeats", str(args.repeats)] + (["--preset", args.preset] if args.preset else [])
+               "--repeats", str(args.repeats)] + (["--preset", args.preset] if args.preset else []) \
+            + (["--kernel", args.kernel] if args.kernel else [])
         res = subprocess.run(cmd, capture_output=True, text=True)
         if res.returncode != 0:
             print(res.stderr[-3000:], file=sys.stderr)

@@ -256,6 +256,15 @@ def build(precision: str, bonded: bool, batched: bool = False, slots: int = 4):
         bonds_wedge = bonds.wedge
         bonds_intact = bonds.intact
         bodies_inv_mass = bodies.inv_mass
+        # A node that found nothing and had nothing has no work (every empty slot already holds
+        # the reset values, see below): most nodes of a loose packing. Decided before the
+        # per-node loads, which were a fifth of the law's cost there.
+        busy = int(0)
+        for k in range(wp.static(SLOTS)):
+            if cand_partner[i * wp.static(SLOTS) + k] >= 0 or history_partner[i * wp.static(SLOTS) + k] >= 0:
+                busy = 1
+        if busy == 0:
+            return
         a = contour.node_body[i]
         w = bodies.world[a]  # the node's world: its constants and its time step
         if wp.static(batched):
