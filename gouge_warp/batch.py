@@ -40,7 +40,7 @@ from .kernels.types import Status, StatusEntry
 _INDEX_OF = {
     "node_body": "body", "node_next": "node", "node_prev": "node", "bond_node": "node", "bond_partner": "body",
     "bond_segment": "node", "bond_body_a": "body", "bond_body_b": "body", "slot_partner0": "body",
-    "slot_bond0": "bond",
+    "slot_bond0": "bond", "body_node_first": "node",
 }
 # State and Contacts fields holding indices (the same rule)
 _STATE_INDEX_OF = {"slot_partner": "body", "slot_bond": "bond", "candidate_partner": "body",

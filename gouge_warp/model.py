@@ -361,6 +361,8 @@ FIELDS = tuple(replace(f, checkpoint=False) for f in (
     Field("node_normal_local", "vec2", "n_nodes", "1", "outward vertex normal in the body frame"),
     Field("seg_active", "int32", "n_nodes", "1", "0 for the seam edges of a periodic wall"),
     Field("seg_length", "scalar", "n_nodes", "m", "segment length (0 where inactive)"),
+    Field("body_node_first", "int32", "n_bodies", "1", "first node of each body (its nodes are consecutive)"),
+    Field("body_node_count", "int32", "n_bodies", "1", "nodes of each body"),
     Field("bond_segment", "int32", "n_bond_rows", "1", "the partner segment each bond was made on"),
     Field("bond_gap0", "scalar", "n_bond_rows", "m", "reference gap of each bond"),
     Field("bond_lc", "scalar", "n_bond_rows", "m", "contact length of each bond, fixed when it was made"),
@@ -561,6 +563,8 @@ class Model:
         for name in ("body_kinematic", "body_radius", "node_body", "node_next", "node_prev", "node_local",
                      "node_normal_local", "seg_active", "seg_length"):
             self._put(name, getattr(self, name + "_np"))
+        self._put("body_node_first", self.body_node_start_np[:-1])
+        self._put("body_node_count", np.diff(self.body_node_start_np))
         self._put("body_q0", self.q0_np)
         self._put("body_qd0", self.qd0_np)
         self.n_worlds = 1
@@ -608,7 +612,8 @@ class Model:
         self.data = SimpleNamespace(
             contour=fill(S.Contour(), node_body=self.node_body, node_prev=self.node_prev, node_next=self.node_next,
                          node_local=self.node_local, node_normal_local=self.node_normal_local,
-                         seg_active=self.seg_active, seg_length=self.seg_length),
+                         seg_active=self.seg_active, seg_length=self.seg_length,
+                         body_node_first=self.body_node_first, body_node_count=self.body_node_count),
             bodies=fill(S.Bodies(), inv_mass=self.body_inv_mass, inv_inertia=self.body_inv_inertia,
                         kinematic=self.body_kinematic, radius=self.body_radius, world=self.body_world),
             detections=wp.array([w["detection"] for w in ws], dtype=detection_struct(self.precision), device=dev),

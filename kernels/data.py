@@ -46,6 +46,8 @@ def structs_for(precision: str) -> SimpleNamespace:
         node_normal_local: wp.array(dtype=vec2)  # outward vertex normal at angle 0 (unit)
         seg_active: wp.array(dtype=wp.int32)  # 0 for the seam edges of a periodic wall
         seg_length: wp.array(dtype=scalar)  # m (0 where inactive)
+        body_node_first: wp.array(dtype=wp.int32)  # first node of each body (a body's nodes are consecutive)
+        body_node_count: wp.array(dtype=wp.int32)  # nodes of each body
 
     @wp.struct
     class Bodies:

@@ -8,8 +8,10 @@ a follow time, or 0). Rotation of walls is always imposed.
 
 The kernel also: keeps the last step's resultant force per body (the wall reactions that scenes
 record) and its running sum (for means over a record), zeroes the accumulator for the next
-step, wraps positions across a periodic seam and flags non-finite or runaway bodies. Then the
-node frames follow the new poses, and ``finish_step`` (one thread) does the step's
+step, wraps positions across a periodic seam, flags non-finite or runaway bodies, and turns the
+body's node frames to its new angle (a body's own thread: the cosine and sine once per body, not
+once per node, and nothing for a body that did not turn, such as a wall). ``finish_step`` (one
+thread) does the step's
 housekeeping: it counts a grid rebuild, lowers the broadphase's rebuild flag and advances the
 device step counter and clock. That kernel ends the step rather than beginning the next one:
 every kernel of a step reads the number of the step it is working on (breakage events and
@@ -123,8 +125,8 @@ def build(precision: str, periodic: bool, batched: bool = False):
                 info.status[StatusEntry.BAD_STEP] = info.step_index[w]
 
     @wp.kernel(**KERNEL_OPTIONS)
-    def integrate(bodies: S.Bodies, motions: wp.array(dtype=Motion), dts: wp.array(dtype=scalar), drive: WallDrive,
-                  body: S.BodyState, info: S.StepInfo):
+    def integrate(bodies: S.Bodies, contour: S.Contour, motions: wp.array(dtype=Motion), dts: wp.array(dtype=scalar),
+                  drive: WallDrive, body: S.BodyState, frames: S.NodeFrames, info: S.StepInfo):
         b = wp.tid()
         w = bodies.world[b]
         if wp.static(batched):
@@ -137,6 +139,7 @@ def build(precision: str, periodic: bool, batched: bool = False):
         body.f_sum[b] = body.f_sum[b] + f  # a record's mean force (State.mean_force)
         body.f[b] = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
         q = body.q[b]
+        th_before = q[2]
         v = body.qd[b]
         kinematic = bodies.kinematic[b]
         if kinematic != 0:
@@ -155,18 +158,36 @@ def build(precision: str, periodic: bool, batched: bool = False):
         body.q[b] = q
         body.qd[b] = v
         flag_bad_body(b, w, q, v, kinematic, motion, dt, info)
+        # The node frames depend on the angle only: a body whose angle did not change keeps
+        # them as they are (bit for bit what turning them by the same angle would give).
+        if q[2] != th_before:
+            turn_nodes(contour, b, q[2], frames)
 
-    @wp.kernel(**KERNEL_OPTIONS)
-    def update_node_frames(contour: S.Contour, body_q: wp.array(dtype=vec3), frames: S.NodeFrames):
-        """Each node's world offset from its centroid and its vertex normal, at the new poses."""
-        i = wp.tid()
-        th = body_q[contour.node_body[i]][2]
-        c = wp.cos(th)
-        s = wp.sin(th)
+    @wp.func
+    def node_frame(contour: S.Contour, i: int, c: scalar, s: scalar, frames: S.NodeFrames):
+        """Node i's world offset from its centroid and its vertex normal, its body turned to the
+        angle whose cosine and sine are c and s."""
         r = contour.node_local[i]
         frames.offset[i] = vec2(c * r[0] - s * r[1], s * r[0] + c * r[1])
         nl = contour.node_normal_local[i]
         frames.normal[i] = vec2(c * nl[0] - s * nl[1], s * nl[0] + c * nl[1])
+
+    @wp.func
+    def turn_nodes(contour: S.Contour, b: int, th: scalar, frames: S.NodeFrames):
+        """The frames of body b's nodes at angle th (rad)."""
+        c = wp.cos(th)
+        s = wp.sin(th)
+        first = contour.body_node_first[b]
+        for i in range(first, first + contour.body_node_count[b]):
+            node_frame(contour, i, c, s, frames)
+
+    @wp.kernel(**KERNEL_OPTIONS)
+    def update_node_frames(contour: S.Contour, body_q: wp.array(dtype=vec3), frames: S.NodeFrames):
+        """Every node's frame at the poses body_q, one thread per node (a State's frames outside
+        a step: the initial poses, a pose edited by hand). A step turns them in ``integrate``."""
+        i = wp.tid()
+        th = body_q[contour.node_body[i]][2]
+        node_frame(contour, i, wp.cos(th), wp.sin(th), frames)
 
     @wp.kernel(**KERNEL_OPTIONS)
     def finish_step(dts: wp.array(dtype=scalar), grid: Grid, info: S.StepInfo):
@@ -191,15 +212,13 @@ def build(precision: str, periodic: bool, batched: bool = False):
 
 
 def launch(model, state, control, dt, record: bool = False) -> list:
-    """Integrate the bodies, move the node frames and finish the step (three launches); dt: the
-    time step of each world, s (a device array)."""
-    integ, frames_kernel, finish = build(model.precision, model.periodic, model.n_worlds > 1)
+    """Integrate the bodies (turning their node frames) and finish the step (two launches); dt:
+    the time step of each world, s (a device array)."""
+    integ, _, finish = build(model.precision, model.periodic, model.n_worlds > 1)
     s_dt = dt
-    frames = state.frames_data()
     args = [
-        (integ, model.n_bodies, [model.data.bodies, model.data.motions, s_dt, control.drive_data(), state.body_data(),
-                                 state.info_data()]),
-        (frames_kernel, model.n_nodes, [model.data.contour, state.body_q, frames]),
+        (integ, model.n_bodies, [model.data.bodies, model.data.contour, model.data.motions, s_dt, control.drive_data(),
+                                 state.body_data(), state.frames_data(), state.info_data()]),
         (finish, 1, [s_dt, state.contacts.grid_data(), state.info_data()]),
     ]
     cmds = [wp.launch(k, dim=n, inputs=i, device=model.device, record_cmd=record) for k, n, i in args]
