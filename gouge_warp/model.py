@@ -586,11 +586,11 @@ class Model:
         Grid, GridLayout = grid_struct(self.precision)
         constants = self.law.kernel_constants()
         return dict(
-            detection=fill(detection_struct(self.precision)(), slots=self.slots, detection=scalar(self.detection),
+            detection=fill(detection_struct(self.precision)(), detection=scalar(self.detection),
                            penetration_limit=scalar(self.penetration_limit),
                            new_contact_limit=scalar(self.new_contact_limit), tie_eps=scalar(TIE_EPS),
                            period=scalar(self.period)),
-            law=fill(law_struct(self.precision)(), slots=self.slots,
+            law=fill(law_struct(self.precision)(),
                      **{k: scalar(constants[k]) for k in ("k_n", "k_t", "mu", "gamma", "k_bond", "t_pass", "c_pass")},
                      overlap_limit=scalar(self.overlap_limit)),
             motion=fill(control_structs(self.precision)[1](), gravity=T.vec2(*self.gravity),

@@ -48,7 +48,6 @@ def law_struct(precision: str):
     class LawConstants:
         """Per-pass constants of the law (laws.ContactLaw.kernel_constants), SI."""
 
-        slots: int  # contact slots per node
         k_n: scalar  # normal stiffness, Pa/m
         k_t: scalar  # tangential stiffness, Pa/m
         mu: scalar  # friction coefficient

@@ -58,7 +58,6 @@ def detection_struct(precision: str):
 
     @wp.struct
     class Detection:
-        slots: int  # contact slots per node
         detection: scalar  # a candidate's gap must be below this, m
         penetration_limit: scalar  # candidates deeper than this are far sides, not contacts, m
         new_contact_limit: scalar  # a contact not known last step must be shallower than this, m
