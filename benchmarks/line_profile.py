@@ -6,8 +6,8 @@
 
 How: the script re-runs itself under valgrind's callgrind (``--dump-instr=yes``, counting only
 around the replays, as stage_instructions.py does) with the kernels compiled with line tables
-(``wp.config.cpu_compiler_flags = "-debug-info-kind=line-tables-only -dwarf-version=4"``: the
-same -O2 code, plus a map from addresses to lines). Warp loads the kernels' object code into
+(``wp.config.cpu_compiler_flags = "-debug-info-kind=line-tables-only -dwarf-version=4"``: -O2,
+plus a map from addresses to lines). Warp loads the kernels' object code into
 memory itself, so callgrind sees their instructions as anonymous code; their addresses, less
 the address of the kernel's first instruction (the lowest one executed: its prologue), are
 offsets into the cached ``.o``, which ``addr2line`` turns into lines of the generated C++; each
@@ -16,7 +16,12 @@ inlined helper (array indexing, vector maths in Warp's headers) is charged to th
 that called it.
 
 Optimised code moves instructions between lines (loads hoisted out of loops, stores sunk), so
-read the shares as "roughly here", and confirm a change with stage_instructions.py. The compiled
+read the shares as "roughly here", and confirm a change with stage_instructions.py. The line
+tables do not always leave the code as it is: on the Brazilian disc the bonded narrowphase built
+with them costs 17 574 Ir a body and step against 11 632 without (stage_instructions.py with the
+flags set through a sitecustomize, 5cb5e8c), while the packing's narrowphase and the law agree to
+about 10 %. Compare the total printed here with stage_instructions.py's before trusting the
+shares of a kernel. The compiled
 variants go into Warp's kernel cache beside the normal ones (the flags are part of the key).
 """
 
