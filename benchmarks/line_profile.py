@@ -19,8 +19,9 @@ Optimised code moves instructions between lines (loads hoisted out of loops, sto
 read the shares as "roughly here", and confirm a change with stage_instructions.py. The line
 tables do not always leave the code as it is: on the Brazilian disc the bonded narrowphase built
 with them costs 17 574 Ir a body and step against 11 632 without (stage_instructions.py with the
-flags set through a sitecustomize, 5cb5e8c), while the packing's narrowphase and the law agree to
-about 10 %. Compare the total printed here with stage_instructions.py's before trusting the
+flags set through a sitecustomize, 5cb5e8c), while for the packing's narrowphase and the law
+this tool's totals come out 10-30 % below stage_instructions.py's, which also count the launch
+itself. Compare the total printed here with stage_instructions.py's before trusting the
 shares of a kernel. The compiled
 variants go into Warp's kernel cache beside the normal ones (the flags are part of the key).
 """
