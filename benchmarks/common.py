@@ -81,19 +81,22 @@ def hexagon_packing(builder_cls, n: int, r: float, seed: int = 0, periodic: bool
     return b, height
 
 
-def stage_scene(scene: str, n: int = 1000, preset: str | None = None, device: str = "cpu"):
+def stage_scene(scene: str, n: int = 1000, preset: str | None = None, device: str = "cpu",
+                cell_capacity: int | None = None):
     """The case that the stage benchmarks replay: "packing", throughput.py's hexagons (n bodies,
     unbonded, pressed by a wall), or "brazilian", the disc as its scene builds it (bonded; the
-    platens not yet loading it). Returns (model, sim, state, control), not yet stepped."""
+    platens not yet loading it). ``cell_capacity``: the packing's grid cell capacity (None: the
+    default). Returns (model, sim, state, control), not yet stepped."""
     from gouge_warp.laws import ContactLaw
-    from gouge_warp.model import ModelBuilder
+    from gouge_warp.model import ContactOptions, ModelBuilder
     from gouge_warp.simulator import Simulator
 
     if scene == "packing":
         from throughput import R
 
         builder, _ = hexagon_packing(ModelBuilder, n, R, seed=1, periodic=False, wall_speed=2.0)
-        model = builder.finalize(ContactLaw(k_n=1e15, k_t=1e15, mu_p=0.5, gamma=0.3), device=device)
+        model = builder.finalize(ContactLaw(k_n=1e15, k_t=1e15, mu_p=0.5, gamma=0.3), device=device,
+                                 options=ContactOptions(cell_capacity=cell_capacity))
         sim = Simulator(model, dt_safety=0.5, check_interval=500)
         return model, sim, model.state(), model.control()
     from gouge_warp.scenarios.brazilian import BrazilianScene

@@ -33,9 +33,11 @@ def main() -> int:
     ap.add_argument("--steps", type=int, default=1000)
     ap.add_argument("--repeats", type=int, default=200)
     ap.add_argument("--device", default="cpu")
+    ap.add_argument("--cell-capacity", type=int, default=None, help="the packing's segments per grid cell "
+                    "(default: the model's own choice)")
     args = ap.parse_args()
     for n in args.n if args.scene == "packing" else [None]:
-        model, sim, state, control = stage_scene(args.scene, n, args.preset, args.device)
+        model, sim, state, control = stage_scene(args.scene, n, args.preset, args.device, args.cell_capacity)
         n = model.n_bodies if n is None else n
         sim.run(state, control, args.steps)
         times = {}
