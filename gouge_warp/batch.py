@@ -107,6 +107,7 @@ def batch_models(models) -> "Model":
     b.n_bonds, b.n_cells = int(b.starts.bond[-1]), int(b.starts.cell[-1])
     b.n_dynamic = sum(m.n_dynamic for m in models)
     b.cell_capacity = max(m.cell_capacity for m in models)
+    b.node_list_capacity = max(m.node_list_capacity for m in models)
     b.body_names = [f"world {k}: {name}" for k, m in enumerate(models) for name in m.body_names]
     b.body_motion = [x for m in models for x in m.body_motion]
     b.world_dt_critical = [m.dt_critical for m in models]
@@ -355,6 +356,8 @@ def batch_state(batch_model, states):
     for owner_of, fields in ((lambda s: s, STATE_FIELDS), (lambda s: s.contacts, CONTACT_FIELDS)):
         for f in fields:
             arrays = [getattr(owner_of(s), f.name).numpy() for s in states]
+            if f.name.startswith("node_list_"):
+                continue  # (made from the joined grid below)
             if f.name == "cell_items":
                 values = _join_cells(b, states, arrays)
             elif f.name == "rebuild_count":
@@ -398,6 +401,9 @@ def batch_state(batch_model, states):
             values[:n] = np.concatenate(parts)
         target.assign(wp.array(values, dtype=wp.int32, device=b.device))
     shared.event_count.assign(wp.array([n], dtype=wp.int32, device=b.device))
+    from .kernels.broadphase import remake_node_lists
+
+    remake_node_lists(b, shared)  # (from the joined grid: the members' lists are not joined)
     return shared
 
 

@@ -8,7 +8,8 @@ are ``[i * slots, (i + 1) * slots)``, one per partner body (see kernels/narrowph
 
 - ``slot_*``: the history the law committed at the end of the last step;
 - ``candidate_*``: what the narrowphase found this step (and carried over from the slots);
-- ``cell_*``, ``build_q``, ``rebuild_flag``: the uniform grid of segments and its skin state.
+- ``cell_*``, ``build_q``, ``rebuild_flag``: the uniform grid of segments and its skin state;
+- ``node_list_*``: each node's candidate segments, taken from its cell at the grid's build.
 """
 
 from __future__ import annotations
@@ -27,6 +28,13 @@ FIELDS = (
           init=1),
     Field("rebuild_any", "int32", "one", "1", "1: some world rebuilds its grid in this step (raised by the "
           "broadphase check from the worlds' flags, lowered at the end of the step)", checkpoint=False),
+    # Each node's own candidate list, made from its cell at every rebuild (kernels/broadphase.py):
+    # derived from the grid and the poses of its build, so not checkpointed; a restored State
+    # makes it again from those (State.load_arrays).
+    Field("node_list_count", "int32", "n_nodes", "1", "segments in the node's list; -1: none, the node reads its "
+          "whole cell", init=-1, checkpoint=False),
+    Field("node_list_items", "int32", "n_node_items", "1", "segment ids, node_list_capacity per node",
+          checkpoint=False),
     Field("rebuild_count", "int32", "n_worlds", "1", "grid rebuilds of each world in this State's life (a batch's "
           "per-world count; the status word's REBUILDS is the checkpointed one)", checkpoint=False),
     # committed history
@@ -78,6 +86,8 @@ class Contacts:
             self._data["grid"] = fill(
                 Grid(), layout=m.grid_layout, n_cells=m.n_cells, capacity=m.cell_capacity, cell_world=m.cell_world,
                 cell_count=self.cell_count, cell_items=self.cell_items, build_q=self.build_q,
+                list_capacity=m.node_list_capacity, list_count=self.node_list_count,
+                list_items=self.node_list_items,
                 rebuild_flag=self.rebuild_flag, rebuild_any=self.rebuild_any, rebuild_count=self.rebuild_count)
         return self._data["grid"]
 

@@ -24,7 +24,7 @@ class Field:
     name: the attribute (and the checkpoint dataset) name.
     dtype: "scalar" (the model's precision), "vec2", "vec3" or "int32".
     length: the name of the model's count it is as long as ("n_bodies", "n_nodes", "n_slots",
-        "n_bond_rows", "n_cells", "n_cell_items", "status_size", "one", "n_worlds").
+        "n_bond_rows", "n_cells", "n_cell_items", "n_node_items", "status_size", "one", "n_worlds").
     unit: SI unit of the values (per component), "1" for counts, ids and flags.
     doc: what it holds.
     init: how a fresh object fills it: a number (every element), or "model:<name>" (a clone of

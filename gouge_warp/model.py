@@ -132,6 +132,10 @@ class ContactOptions:
         subgrain segment length); bonded models add the largest bond opening.
     slots_per_node: contact slots per node (partner bodies a node can touch at once).
     cell_capacity: segments per grid cell (None: eight times the initial maximum, at least 128).
+    node_list_capacity: segments each node keeps in its own candidate list, made from its cell at
+        every grid rebuild (0: no lists, every node reads its whole cell each step). A node whose
+        list would overflow reads its cell until the next rebuild: the capacity changes the
+        speed, never the result.
     overlap_fraction: an overlap deeper than this fraction of the median subgrain size stops the
         run (tunnelling guard); candidates 1.5 times deeper are not contacts at all.
     """
@@ -142,6 +146,7 @@ class ContactOptions:
     contact_margin: float | None = None
     slots_per_node: int = 4
     cell_capacity: int | None = None
+    node_list_capacity: int = 16
     overlap_fraction: float = 0.2
 
     def __post_init__(self):
@@ -157,6 +162,9 @@ class ContactOptions:
             isinstance(self.cell_capacity, (int, np.integer)) and 4 <= self.cell_capacity <= 4096
         ):
             raise ValueError(f"cell_capacity must be an integer in [4, 4096] or None, got {self.cell_capacity!r}")
+        if not (isinstance(self.node_list_capacity, (int, np.integer)) and 0 <= self.node_list_capacity <= 256):
+            raise ValueError(f"node_list_capacity must be an integer in [0, 256] (0: no node lists), got "
+                             f"{self.node_list_capacity!r}")
 
 
 class ModelBuilder:
@@ -500,6 +508,7 @@ class Model:
         m.inflate = max(m.detection, m.overlap_limit) + m.skin
         m.runaway_step = 0.1 * m.median_size
         m.slots = int(opt.slots_per_node)
+        m.node_list_capacity = int(opt.node_list_capacity)
 
         # grid layout
         # A node reads only its own cell, so any cell size is correct. The candidates of a node
@@ -727,6 +736,8 @@ class Model:
             return max(self.n_bonds, 1)
         if length == "n_cell_items":
             return self.n_cells * self.cell_capacity  # (decided by the detection at finalize)
+        if length == "n_node_items":
+            return self.n_nodes * max(self.node_list_capacity, 1)  # (one placeholder row without lists)
         return dict(n_bodies=self.n_bodies, n_nodes=self.n_nodes, n_slots=self.n_slots, n_cells=self.n_cells,
                     status_size=STATUS_SIZE, one=1, n_worlds=self.n_worlds)[length]
 

@@ -27,6 +27,7 @@ import warp as wp
 
 from .contacts import Contacts
 from .declared import Field, allocate, host_arrays, load_host_arrays, warp_dtype
+from .kernels.broadphase import remake_node_lists
 from .kernels.data import fill, structs_for
 from .kernels.integrate import control_structs
 from .kernels.types import WallMode
@@ -122,6 +123,8 @@ class State:
         """Overwrite the checkpointed fields from host arrays (a checkpoint), checking shapes."""
         load_host_arrays(self, FIELDS, arrays)
         self.contacts.load_arrays(arrays)
+        # the node lists are not stored: made again from the loaded grid and its build's poses
+        remake_node_lists(self.model, self)
 
     def mean_force(self) -> np.ndarray:
         """Mean resultant (fx, fy, torque) of every body over the steps since the last

@@ -13,6 +13,18 @@ without a rebuild), so the step needs no host read and can be captured in a CUDA
 
 Cells store segment ids in fixed-capacity rows; a full row sets Status.CELL_OVERFLOW and the
 count keeps growing so the host can report the capacity that was needed.
+
+At each build every node also copies out of its cell the segments that can reach it before the
+next build: those of other bodies within ``inflate`` of it (at the build's poses each point has
+moved by at most half the skin when a rebuild is due, so a segment that is within the detection
+reach of the node at some step was within ``inflate`` = reach + skin of it at the build), and
+the segments of its intact bonds, whatever their distance. A cell lists every segment whose
+inflated box covers it, about three times as many (16.6 against 5.6 per node on the quick
+Brazilian disc, 5.8 against 3.5 on the hexagon packing), and the narrowphase reads the node's
+list instead. The list keeps the cell's order, so the narrowphase meets the candidates it keeps
+in the same order either way and the result is bit for bit that of reading the cell (CPU; on
+CUDA a cell's order is that of the binning atomics either way). A node whose list would
+overflow ``node_list_capacity`` gets none (count -1) and reads its cell until the next build.
 """
 
 
@@ -55,8 +67,30 @@ def grid_struct(precision: str):
         rebuild_flag: wp.array(dtype=wp.int32)  # per world, 1: rebuild that world's cells in this step
         rebuild_any: wp.array(dtype=wp.int32)  # one element, 1: some world rebuilds in this step
         rebuild_count: wp.array(dtype=wp.int32)  # per world, its rebuilds (status[REBUILDS] counts steps with any)
+        list_capacity: int  # segments a node's list can hold (0: no lists)
+        list_count: wp.array(dtype=wp.int32)  # segments in each node's list, -1: none (read the cell)
+        list_items: wp.array(dtype=wp.int32)  # node i's segments: [i * list_capacity, ... + list_count[i])
 
     return Grid, GridLayout
+
+
+@functools.cache
+def cell_function(precision: str, periodic: bool):
+    """The wp.func giving the grid cell of a point (relative to its world's grid origin)."""
+    _, GridLayout = grid_struct(precision)
+    vec2 = types_for(precision).vec2
+
+    @wp.func
+    def cell_of(p: vec2, layout: GridLayout):
+        ix = int(wp.floor(p[0] * layout.inv_cell))
+        if wp.static(periodic):
+            ix = wrap_cell(ix, layout.nx)
+        else:
+            ix = clamp_cell(ix, layout.nx)
+        iy = clamp_cell(int(wp.floor(p[1] * layout.inv_cell)), layout.ny)
+        return layout.cell_base + iy * layout.nx + ix
+
+    return cell_of
 
 
 @functools.cache
@@ -156,8 +190,120 @@ def build(precision: str, periodic: bool, batched: bool = False):
     return grid_check, grid_clear, grid_bin
 
 
+@functools.cache
+def build_lists(precision: str, periodic: bool, slots: int, bonded: bool):
+    """The kernel that makes each node's candidate list from its cell (see the module docstring).
+    ``slots`` is compiled in, as in the narrowphase; ``bonded=False`` drops the bond lookup."""
+    SLOTS = int(slots)
+    T = types_for(precision)
+    S = structs_for(precision)
+    Grid, _ = grid_struct(precision)
+    cell_of = cell_function(precision, periodic)
+    scalar, vec2, vec3 = T.scalar, T.vec2, T.vec3
+
+    @wp.func
+    def turned(v: vec2, c: scalar, s: scalar):
+        return vec2(c * v[0] - s * v[1], s * v[0] + c * v[1])
+
+    @wp.func
+    def bond_segment_of(slot_partner: wp.array(dtype=wp.int32), slot_bond: wp.array(dtype=wp.int32),
+                        intact: wp.array(dtype=wp.int32), bond_segment: wp.array(dtype=wp.int32), base: int,
+                        b: int, seg: int):
+        """1 when seg is the segment of one of the node's intact bonds with b."""
+        found = int(0)
+        for m in range(wp.static(SLOTS)):
+            if slot_partner[base + m] == b:
+                pb = slot_bond[base + m]
+                if pb >= 0:
+                    if intact[pb] != 0 and bond_segment[pb] == seg:
+                        found = 1
+        return found
+
+    @wp.kernel(**KERNEL_OPTIONS)
+    def node_lists(contour: S.Contour, bodies: S.Bodies, body_q: wp.array(dtype=vec3), frames: S.NodeFrames,
+                   grid: Grid, history: S.Slots, bonds: S.Bonds, force: int):
+        """On a rebuild of its world (or always, with ``force``: a restored State): list node i's
+        candidate segments, taken from its cell at the poses of the grid's build."""
+        i = wp.tid()
+        if force == 0:
+            if grid.rebuild_any[0] == 0:
+                return
+        a = contour.node_body[i]
+        w = bodies.world[a]
+        if force == 0:
+            if grid.rebuild_flag[w] == 0:
+                return
+        layout = grid.layout[w]
+        # the node at the build's pose (the frames hold the present angle: zero turn at a build)
+        qa = grid.build_q[a]
+        da = qa[2] - body_q[a][2]
+        arm_a = turned(frames.offset[i], wp.cos(da), wp.sin(da))
+        cell = cell_of(vec2(qa[0], qa[1]) + arm_a - layout.origin, layout)
+        capacity = grid.capacity
+        n_items = wp.min(grid.cell_count[cell], capacity)
+        cap = grid.list_capacity
+        base = i * cap
+        kin_a = bodies.kinematic[a]
+        node_body = contour.node_body
+        node_next = contour.node_next
+        offset = frames.offset
+        # (the relative margin keeps round-off from dropping a segment the cell test would keep)
+        reach = layout.inflate * scalar(1.0001)
+        n = int(0)
+        full = int(0)
+        j = int(0)
+        while j < n_items:
+            seg = grid.cell_items[cell * capacity + j]
+            j = j + 1
+            b = node_body[seg]
+            if b == a:
+                continue
+            if kin_a != 0 and bodies.kinematic[b] != 0:
+                continue
+            qb = grid.build_q[b]
+            db = qb[2] - body_q[b][2]
+            cb = wp.cos(db)
+            sb = wp.sin(db)
+            p0 = turned(offset[seg], cb, sb)
+            edge = turned(offset[node_next[seg]], cb, sb) - p0
+            d0 = vec2(qb[0] - qa[0], qb[1] - qa[1]) + p0 - arm_a
+            if wp.static(periodic):
+                d0 = vec2(d0[0] - layout.period * wp.round(d0[0] / layout.period), d0[1])
+            len2 = wp.dot(edge, edge)
+            t = wp.clamp(-wp.dot(d0, edge) / len2, scalar(0.0), scalar(1.0))
+            v = d0 + t * edge
+            # (the narrowphase lets a projection overshoot a segment's end by 1e-6 of its length)
+            lim = reach + scalar(2.0e-6) * wp.sqrt(len2)
+            keep = int(0)
+            if wp.dot(v, v) <= lim * lim:
+                keep = 1
+            if wp.static(bonded):
+                if keep == 0:
+                    keep = bond_segment_of(history.partner, history.bond, bonds.intact, bonds.segment,
+                                           i * wp.static(SLOTS), b, seg)
+            if keep != 0:
+                if n < cap:
+                    grid.list_items[base + n] = seg
+                    n = n + 1
+                else:
+                    full = 1
+        if full != 0:
+            n = -1
+        grid.list_count[i] = n
+
+    return node_lists
+
+
+def _list_launch(model, state, force: int, record: bool):
+    kern = build_lists(model.precision, model.periodic, model.slots, model.bonded)
+    inputs = [model.data.contour, model.data.bodies, state.body_q, state.frames_data(), state.contacts.grid_data(),
+              state.contacts.slots_data(), state.bonds_data(), force]
+    return wp.launch(kern, dim=model.n_nodes, inputs=inputs, device=model.device, record_cmd=record)
+
+
 def launch(model, state, record: bool = False) -> list:
-    """The broadphase of one step: check, and on a rebuild clear and bin (three launches).
+    """The broadphase of one step: check, and on a rebuild clear, bin and make the node lists
+    (four launches; three without node lists).
 
     Returns the recorded launch commands when ``record`` (the Simulator replays them), else [].
     """
@@ -171,4 +317,14 @@ def launch(model, state, record: bool = False) -> list:
         (binning, model.n_nodes, [d.contour, d.bodies, body_q, state.frames_data(), grid, state.status]),
     ]
     cmds = [wp.launch(k, dim=n, inputs=i, device=model.device, record_cmd=record) for k, n, i in args]
+    if model.node_list_capacity > 0:
+        cmds.append(_list_launch(model, state, 0, record))
     return cmds if record else []
+
+
+def remake_node_lists(model, state) -> None:
+    """Make every node's list again from the present grid and the poses of its build: for a
+    State whose grid was loaded (a checkpoint, a batch's joined members), whose lists are not
+    stored. Changes nothing else, so the steps after it are those of the run that wrote the grid."""
+    if model.node_list_capacity > 0:
+        _list_launch(model, state, 1, False)

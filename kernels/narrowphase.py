@@ -20,9 +20,9 @@ import functools
 
 import warp as wp
 
-from .broadphase import grid_struct
+from .broadphase import cell_function, grid_struct
 from .data import log_break, structs_for, waits
-from .types import KERNEL_OPTIONS, BreakMode, Status, StatusEntry, clamp_cell, types_for, wrap_cell
+from .types import KERNEL_OPTIONS, BreakMode, Status, StatusEntry, types_for
 
 PROJECTION_TOLERANCE = 1e-6  # relative to the segment length
 BONDED_PROJECTION_TOLERANCE = 0.5  # for partners the node is bonded to (see find_partner_segment)
@@ -68,11 +68,12 @@ def detection_struct(precision: str):
 
 
 @functools.cache
-def build(precision: str, periodic: bool, batched: bool = False, slots: int = 4, bonded: bool = True):
+def build(precision: str, periodic: bool, batched: bool = False, slots: int = 4, bonded: bool = True,
+          lists: bool = True):
     """The narrowphase kernel of one variant. ``slots`` (contact slots per node) is compiled in,
     so the loops over a node's slots unroll (Warp's dynamic ``range`` loop costs more than the
     work in these short loops on the CPU); ``bonded=False`` (a model without bonds) drops the
-    bond lookups and the LOST-bond check."""
+    bond lookups and the LOST-bond check; ``lists=False`` (no node lists) always reads the cell."""
     SLOTS = int(slots)
     T = types_for(precision)
     S = structs_for(precision)
@@ -81,16 +82,7 @@ def build(precision: str, periodic: bool, batched: bool = False, slots: int = 4,
     Detection = detection_struct(precision)
     scalar, vec2, vec3 = T.scalar, T.vec2, T.vec3
 
-    @wp.func
-    def cell_of(p: vec2, layout: GridLayout):
-        """The grid cell of a point (relative to its world's grid origin)."""
-        ix = int(wp.floor(p[0] * layout.inv_cell))
-        if wp.static(periodic):
-            ix = wrap_cell(ix, layout.nx)
-        else:
-            ix = clamp_cell(ix, layout.nx)
-        iy = clamp_cell(int(wp.floor(p[1] * layout.inv_cell)), layout.ny)
-        return layout.cell_base + iy * layout.nx + ix
+    cell_of = cell_function(precision, periodic)
 
     # (The helpers called per cell item take arrays, not structs: a wp.func receives its
     # arguments by value, and struct copies per candidate segment slowed the CPU path.)
@@ -227,13 +219,26 @@ def build(precision: str, periodic: bool, batched: bool = False, slots: int = 4,
         ca = vec2(qa[0], qa[1])
         arm_a = frames.offset[i]
         nv = frames.normal[i]
-        layout = grid.layout[w]
-        cell = cell_of(ca + arm_a - layout.origin, layout)
-        capacity = grid.capacity
-        n_items = wp.min(grid.cell_count[cell], capacity)
+        # The segments to test: the node's own list (kernels/broadphase.py), or its whole cell
+        # when it has none; the list holds every segment of the cell the tests below can keep,
+        # in the cell's order.
+        n_list = int(-1)
+        if wp.static(lists):
+            n_list = grid.list_count[i]
         # the arrays the item loop reads, as locals: on the CPU an array read through a struct
         # argument inside a loop costs more than one through a local (as in contact_law)
         cell_items = grid.cell_items
+        start = int(0)
+        n_items = int(0)
+        if n_list >= 0:
+            cell_items = grid.list_items
+            start = i * grid.list_capacity
+            n_items = n_list
+        else:
+            layout = grid.layout[w]
+            cell = cell_of(ca + arm_a - layout.origin, layout)
+            start = cell * grid.capacity
+            n_items = wp.min(grid.cell_count[cell], grid.capacity)
         node_body = contour.node_body
         node_next = contour.node_next
         kinematic = bodies.kinematic
@@ -253,7 +258,7 @@ def build(precision: str, periodic: bool, batched: bool = False, slots: int = 4,
         # (a while loop: Warp's dynamic range() iterator cost more than the rejected items' work)
         j = int(0)
         while j < n_items:
-            seg = cell_items[cell * capacity + j]
+            seg = cell_items[start + j]
             j = j + 1
             b = node_body[seg]
             if b == a:
@@ -342,7 +347,8 @@ def build(precision: str, periodic: bool, batched: bool = False, slots: int = 4,
 
 def launch(model, state, record: bool = False) -> list:
     """Find this step's contact candidates of every node (one launch, one thread per node)."""
-    kern = build(model.precision, model.periodic, model.n_worlds > 1, model.slots, model.bonded)
+    kern = build(model.precision, model.periodic, model.n_worlds > 1, model.slots, model.bonded,
+                 model.node_list_capacity > 0)
     c = state.contacts
     inputs = [model.data.contour, model.data.bodies, state.bonds_data(), c.grid_data(), model.data.detections,
               state.body_q, state.frames_data(), c.slots_data(), c.candidates_data(), state.log_data(),

@@ -18,7 +18,10 @@ def _variants():
     # (batched: the variant of a batch of worlds, whose kernels skip a world that waits)
     for precision, periodic, batched in itertools.product(("float64", "float32"), (False, True), (False, True)):
         kernels += list(broadphase.build(precision, periodic, batched))
-        kernels += [narrowphase.build(precision, periodic, batched, 4, bonded) for bonded in (False, True)]
+        kernels += [narrowphase.build(precision, periodic, batched, 4, bonded, lists)
+                    for bonded, lists in itertools.product((False, True), (False, True))]
+        if not batched:  # (the node lists' kernel has no batched variant: it reads no step counter)
+            kernels += [broadphase.build_lists(precision, periodic, 4, bonded) for bonded in (False, True)]
         kernels += list(integrate.build(precision, periodic, batched))
     for precision, bonded, batched in itertools.product(("float64", "float32"), (False, True), (False, True)):
         kernels.append(contact_law.build(precision, bonded, batched))
