@@ -81,48 +81,13 @@ def build(precision: str, periodic: bool, batched: bool = False, slots: int = 4,
     Candidates = candidates_struct(precision)
     Detection = detection_struct(precision)
     scalar, vec2, vec3 = T.scalar, T.vec2, T.vec3
+    # a node's candidates, as locals: partner body and history slot of each (-1: none)
+    SlotIndex = wp.types.vector(length=SLOTS, dtype=wp.int32)
 
     cell_of = cell_function(precision, periodic)
 
     # (The helpers called per cell item take arrays, not structs: a wp.func receives its
     # arguments by value, and struct copies per candidate segment slowed the CPU path.)
-    @wp.func
-    def known_partner(slot_partner: wp.array(dtype=wp.int32), slot_gap: wp.array(dtype=scalar),
-                      slot_bond: wp.array(dtype=wp.int32), bond_intact: wp.array(dtype=wp.int32),
-                      bond_segment: wp.array(dtype=wp.int32), base: int, b: int,
-                      new_contact_limit: scalar, penetration_limit: scalar):
-        """What last step's history says about partner b: the deepest gap a candidate may have
-        (a known contact may deepen slowly, a new one must start shallow), and the segment of
-        an intact bond with b (-1: none)."""
-        floor = -new_contact_limit
-        own_segment = int(-1)
-        for m in range(wp.static(SLOTS)):
-            if slot_partner[base + m] == b:
-                floor = wp.max(-penetration_limit, wp.min(slot_gap[base + m], scalar(0.0)) - new_contact_limit)
-                if wp.static(bonded):
-                    pb = slot_bond[base + m]
-                    if pb >= 0:
-                        if bond_intact[pb] != 0:
-                            own_segment = bond_segment[pb]
-        return floor, own_segment
-
-    @wp.func
-    def open_slot(cand_partner: wp.array(dtype=wp.int32), cand_score: wp.array(dtype=scalar), base: int, b: int,
-                  n_found: int, score: scalar):
-        """This partner's candidate slot (opened if new, with a score any segment beats), or -1
-        when the node's slots are full; returns (slot, n_found)."""
-        slot = int(-1)
-        for k in range(wp.static(SLOTS)):  # (slots past n_found hold -1, never a body)
-            if cand_partner[base + k] == b:
-                slot = k
-        if slot < 0:
-            if n_found < wp.static(SLOTS):
-                slot = n_found
-                n_found = n_found + 1
-                cand_partner[base + slot] = b
-                cand_score[base + slot] = score + scalar(1.0)
-        return slot, n_found
-
     @wp.func
     def beyond_reach(qa: vec3, qb: vec3, arm_a: vec2, radius_b: scalar, floor: scalar, own_segment: int,
                      det: Detection):
@@ -145,46 +110,52 @@ def build(precision: str, periodic: bool, batched: bool = False, slots: int = 4,
         return far
 
     @wp.func
-    def carry_history(cand_partner: wp.array(dtype=wp.int32), cand_tangential: wp.array(dtype=scalar),
-                      cand_lc: wp.array(dtype=scalar), cand_wedge: wp.array(dtype=wp.int32),
-                      cand_bond: wp.array(dtype=wp.int32), slot_partner: wp.array(dtype=wp.int32),
+    def carry_history(cand_tangential: wp.array(dtype=scalar), cand_lc: wp.array(dtype=scalar),
+                      cand_wedge: wp.array(dtype=wp.int32), cand_bond: wp.array(dtype=wp.int32),
                       slot_tangential: wp.array(dtype=scalar), slot_lc: wp.array(dtype=scalar),
                       slot_wedge: wp.array(dtype=wp.int32), slot_gap: wp.array(dtype=scalar),
                       slot_bond: wp.array(dtype=wp.int32), bond_intact: wp.array(dtype=wp.int32), base: int,
-                      n_found: int):
+                      n_found: int, hist: SlotIndex):
         """Copy last step's tangential gap, contact length and wedge half (loaded contacts
-        only) and intact bond of the same partner into this step's candidates."""
-        for k in range(n_found):
-            cand_tangential[base + k] = scalar(0.0)
-            cand_lc[base + k] = scalar(0.0)
-            cand_wedge[base + k] = 0
-            cand_bond[base + k] = -1
-            b = cand_partner[base + k]
-            for m in range(wp.static(SLOTS)):
-                if slot_partner[base + m] == b:
-                    cand_tangential[base + k] = slot_tangential[base + m]
+        only) and intact bond of the same partner (history slot hist[k] of candidate k) into
+        this step's candidates."""
+        for k in range(wp.static(SLOTS)):
+            if k < n_found:
+                tangential = scalar(0.0)
+                lc = scalar(0.0)
+                wedge = int(0)
+                bond = int(-1)
+                m = hist[k]
+                if m >= 0:
+                    tangential = slot_tangential[base + m]
                     if slot_gap[base + m] < scalar(0.0):
                         # a loaded contact keeps its contact length (see contact_law.py)
-                        cand_lc[base + k] = slot_lc[base + m]
-                        cand_wedge[base + k] = slot_wedge[base + m]
+                        lc = slot_lc[base + m]
+                        wedge = slot_wedge[base + m]
                     if wp.static(bonded):
-                        bond = slot_bond[base + m]
-                        if bond >= 0:
-                            if bond_intact[bond] != 0:
-                                cand_bond[base + k] = bond
+                        pb = slot_bond[base + m]
+                        if pb >= 0:
+                            if bond_intact[pb] != 0:
+                                bond = pb
+                cand_tangential[base + k] = tangential
+                cand_lc[base + k] = lc
+                cand_wedge[base + k] = wedge
+                cand_bond[base + k] = bond
 
     @wp.func
-    def break_lost_bonds(cand_bond: wp.array(dtype=wp.int32), slot_partner: wp.array(dtype=wp.int32),
-                         slot_bond: wp.array(dtype=wp.int32), bond_intact: wp.array(dtype=wp.int32), log: S.EventLog,
-                         base: int, n_found: int, step: int, status: wp.array(dtype=wp.int32)):
-        """An intact bond whose contact was not found this step is broken for good (LOST)."""
+    def break_lost_bonds(hist_partner: SlotIndex, slot_bond: wp.array(dtype=wp.int32),
+                         bond_intact: wp.array(dtype=wp.int32), log: S.EventLog, base: int, n_found: int,
+                         hist: SlotIndex, step: int, status: wp.array(dtype=wp.int32)):
+        """An intact bond whose contact was not found this step is broken for good (LOST): a
+        history slot that no candidate continues (a bond belongs to one slot, so a candidate
+        continues the bond exactly when it continues the slot)."""
         for m in range(wp.static(SLOTS)):
             bond = slot_bond[base + m]
-            if slot_partner[base + m] >= 0 and bond >= 0:
+            if hist_partner[m] >= 0 and bond >= 0:
                 if bond_intact[bond] != 0:
                     kept = int(0)
-                    for k in range(n_found):
-                        if cand_bond[base + k] == bond:
+                    for k in range(wp.static(SLOTS)):
+                        if k < n_found and hist[k] == m:
                             kept = 1
                     if kept == 0:
                         bond_intact[bond] = 0
@@ -212,8 +183,12 @@ def build(precision: str, periodic: bool, batched: bool = False, slots: int = 4,
                 return
         det = detections[w]
         base = i * wp.static(SLOTS)
-        for k in range(wp.static(SLOTS)):
-            cand.partner[base + k] = -1
+        found_partner = SlotIndex(-1)  # (written to cand.partner at the end)
+        found_hist = SlotIndex(-1)
+        # last step's partners, read once: every run of a body's segments looks b up in them
+        hist_partner = SlotIndex(-1)
+        for m in range(wp.static(SLOTS)):
+            hist_partner[m] = history.partner[base + m]
         kin_a = bodies.kinematic[a]
         qa = body_q[a]
         ca = vec2(qa[0], qa[1])
@@ -254,6 +229,7 @@ def build(precision: str, periodic: bool, batched: bool = False, slots: int = 4,
         qb = qa  # the partner's pose, read once per run of its segments
         floor = scalar(0.0)
         own_segment = int(-1)
+        known_hist = int(-1)
         out_of_reach = int(0)
         # (a while loop: Warp's dynamic range() iterator cost more than the rejected items' work)
         j = int(0)
@@ -267,9 +243,23 @@ def build(precision: str, periodic: bool, batched: bool = False, slots: int = 4,
                 continue
             if b != known_b:
                 qb = body_q[b]
-                floor, own_segment = known_partner(history.partner, history.gap, history.bond, bonds.intact,
-                                                   bonds.segment, base, b, det.new_contact_limit,
-                                                   det.penetration_limit)
+                # What last step's history says about b: the deepest gap a candidate may have (a
+                # known contact may deepen slowly, a new one must start shallow), and the segment
+                # of an intact bond with b (-1: none). (Partners are unique among a node's slots.)
+                known_hist = int(-1)
+                for m in range(wp.static(SLOTS)):
+                    if hist_partner[m] == b:
+                        known_hist = m
+                floor = -det.new_contact_limit
+                own_segment = int(-1)
+                if known_hist >= 0:
+                    floor = wp.max(-det.penetration_limit,
+                                   wp.min(history.gap[base + known_hist], scalar(0.0)) - det.new_contact_limit)
+                    if wp.static(bonded):
+                        pb = history.bond[base + known_hist]
+                        if pb >= 0:
+                            if bonds.intact[pb] != 0:
+                                own_segment = bonds.segment[pb]
                 known_b = b
                 out_of_reach = beyond_reach(qa, qb, arm_a, bodies.radius[b], floor, own_segment, det)
             if out_of_reach != 0:
@@ -315,7 +305,19 @@ def build(precision: str, periodic: bool, batched: bool = False, slots: int = 4,
             if gap < floor:
                 continue
             score = wp.abs(gap) + det.tie_eps * seg_len * (scalar(1.0) + facing)
-            slot, n_found = open_slot(cand.partner, cand_score, base, b, n_found, score)
+            # this partner's candidate slot, opened if new with a score any segment beats (-1:
+            # the node's slots are full)
+            slot = int(-1)
+            for k in range(wp.static(SLOTS)):  # (slots past n_found hold -1, never a body)
+                if found_partner[k] == b:
+                    slot = k
+            if slot < 0:
+                if n_found < wp.static(SLOTS):
+                    slot = n_found
+                    n_found = n_found + 1
+                    found_partner[slot] = b
+                    found_hist[slot] = known_hist
+                    cand_score[base + slot] = score + scalar(1.0)
             if slot < 0:
                 overflow = overflow + 1
             if slot >= 0:
@@ -335,11 +337,12 @@ def build(precision: str, periodic: bool, batched: bool = False, slots: int = 4,
         if overflow > 0:
             wp.atomic_or(info.status, 0, int(Status.SLOT_OVERFLOW))
             wp.atomic_max(info.status, StatusEntry.NEEDED_SLOTS, n_found + overflow)
-        carry_history(cand.partner, cand.tangential, cand.lc, cand.wedge, cand.bond, history.partner,
-                      history.tangential, history.lc, history.wedge, history.gap, history.bond, bonds.intact, base,
-                      n_found)
+        for k in range(wp.static(SLOTS)):
+            cand.partner[base + k] = found_partner[k]
+        carry_history(cand.tangential, cand.lc, cand.wedge, cand.bond, history.tangential, history.lc,
+                      history.wedge, history.gap, history.bond, bonds.intact, base, n_found, found_hist)
         if wp.static(bonded):
-            break_lost_bonds(cand.bond, history.partner, history.bond, bonds.intact, log, base, n_found,
+            break_lost_bonds(hist_partner, history.bond, bonds.intact, log, base, n_found, found_hist,
                              info.step_index[w], info.status)
 
     return narrowphase
