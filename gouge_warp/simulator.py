@@ -93,10 +93,17 @@ class Simulator:
     def _launch_step(self, state, control, dt, record: bool = False) -> list:
         """Every launch of one step, in order (each stage module owns its launches); recorded
         commands when ``record``."""
+        grid, rest = self._stage_launches(state, control, dt, record)
+        return grid + rest
+
+    def _stage_launches(self, state, control, dt, record: bool = False) -> tuple[list, list]:
+        """The broadphase's launches (the check first; the others do nothing on a step without a
+        rebuild) and the rest of the step's."""
         m = self.model
         dt = self._dt_array(dt)
-        return (broadphase.launch(m, state, record) + narrowphase.launch(m, state, record)
-                + contact_law.launch(m, state, dt, record) + integrate.launch(m, state, control, dt, record))
+        return broadphase.launch(m, state, record), (
+            narrowphase.launch(m, state, record) + contact_law.launch(m, state, dt, record)
+            + integrate.launch(m, state, control, dt, record))
 
     def _runner(self, state, control, dt: float):
         key = (id(state), id(control), dt)
@@ -120,6 +127,24 @@ class Simulator:
                         wp.capture_launch(graphs[GRAPH_STEPS])
                     for _ in range(n % GRAPH_STEPS):
                         wp.capture_launch(graphs[1])
+            elif dev == "cpu":
+                # On the CPU the broadphase's rebuild flag is host memory, read for free after the
+                # check: the rebuild's launches (clear, bin, node lists), which on the many steps
+                # without a rebuild would run a thread per cell or node only to return at once
+                # (8 % of the quick disc's step), are skipped on those steps. Same kernels, same
+                # results (each returns at once when the flag is down).
+                grid, rest = self._stage_launches(state, control, dt, record=True)
+                check, rebuild = grid[0], grid[1:]
+                flag = state.contacts.rebuild_any.numpy()  # (a view of the device array)
+
+                def runner(n, check=check, rebuild=rebuild, rest=rest, flag=flag):
+                    for _ in range(n):
+                        check.launch()
+                        if flag[0] != 0:
+                            for cmd in rebuild:
+                                cmd.launch()
+                        for cmd in rest:
+                            cmd.launch()
             else:
                 cmds = self._launch_step(state, control, dt, record=True)
 

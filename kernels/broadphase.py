@@ -303,7 +303,8 @@ def _list_launch(model, state, force: int, record: bool):
 
 def launch(model, state, record: bool = False) -> list:
     """The broadphase of one step: check, and on a rebuild clear, bin and make the node lists
-    (four launches; three without node lists).
+    (four launches; three without node lists). The launches after the check return at once
+    unless Grid.rebuild_any is set (the CPU Simulator, which can read it for free, skips them).
 
     Returns the recorded launch commands when ``record`` (the Simulator replays them), else [].
     """
