@@ -109,58 +109,6 @@ def build(precision: str, periodic: bool, batched: bool = False, slots: int = 4,
                 far = 1
         return far
 
-    @wp.func
-    def carry_history(cand_tangential: wp.array(dtype=scalar), cand_lc: wp.array(dtype=scalar),
-                      cand_wedge: wp.array(dtype=wp.int32), cand_bond: wp.array(dtype=wp.int32),
-                      slot_tangential: wp.array(dtype=scalar), slot_lc: wp.array(dtype=scalar),
-                      slot_wedge: wp.array(dtype=wp.int32), slot_gap: wp.array(dtype=scalar),
-                      slot_bond: wp.array(dtype=wp.int32), bond_intact: wp.array(dtype=wp.int32), base: int,
-                      n_found: int, hist: SlotIndex):
-        """Copy last step's tangential gap, contact length and wedge half (loaded contacts
-        only) and intact bond of the same partner (history slot hist[k] of candidate k) into
-        this step's candidates."""
-        for k in range(wp.static(SLOTS)):
-            if k < n_found:
-                tangential = scalar(0.0)
-                lc = scalar(0.0)
-                wedge = int(0)
-                bond = int(-1)
-                m = hist[k]
-                if m >= 0:
-                    tangential = slot_tangential[base + m]
-                    if slot_gap[base + m] < scalar(0.0):
-                        # a loaded contact keeps its contact length (see contact_law.py)
-                        lc = slot_lc[base + m]
-                        wedge = slot_wedge[base + m]
-                    if wp.static(bonded):
-                        pb = slot_bond[base + m]
-                        if pb >= 0:
-                            if bond_intact[pb] != 0:
-                                bond = pb
-                cand_tangential[base + k] = tangential
-                cand_lc[base + k] = lc
-                cand_wedge[base + k] = wedge
-                cand_bond[base + k] = bond
-
-    @wp.func
-    def break_lost_bonds(hist_partner: SlotIndex, slot_bond: wp.array(dtype=wp.int32),
-                         bond_intact: wp.array(dtype=wp.int32), log: S.EventLog, base: int, n_found: int,
-                         hist: SlotIndex, step: int, status: wp.array(dtype=wp.int32)):
-        """An intact bond whose contact was not found this step is broken for good (LOST): a
-        history slot that no candidate continues (a bond belongs to one slot, so a candidate
-        continues the bond exactly when it continues the slot)."""
-        for m in range(wp.static(SLOTS)):
-            bond = slot_bond[base + m]
-            if hist_partner[m] >= 0 and bond >= 0:
-                if bond_intact[bond] != 0:
-                    kept = int(0)
-                    for k in range(wp.static(SLOTS)):
-                        if k < n_found and hist[k] == m:
-                            kept = 1
-                    if kept == 0:
-                        bond_intact[bond] = 0
-                        log_break(log, bond, int(BreakMode.LOST), step, status)
-
     @wp.kernel(**KERNEL_OPTIONS)
     def narrowphase(
         contour: S.Contour,
@@ -339,11 +287,47 @@ def build(precision: str, periodic: bool, batched: bool = False, slots: int = 4,
             wp.atomic_max(info.status, StatusEntry.NEEDED_SLOTS, n_found + overflow)
         for k in range(wp.static(SLOTS)):
             cand.partner[base + k] = found_partner[k]
-        carry_history(cand.tangential, cand.lc, cand.wedge, cand.bond, history.tangential, history.lc,
-                      history.wedge, history.gap, history.bond, bonds.intact, base, n_found, found_hist)
+        # Carry last step's tangential gap, contact length and wedge half (loaded contacts only)
+        # and intact bond of the same partner (history slot found_hist[k] of candidate k) into
+        # this step's candidates. (Inline, as the lost-bond check below: a helper takes its
+        # arrays by value, and that copying cost more than the work here.)
+        for k in range(wp.static(SLOTS)):
+            if k < n_found:
+                tangential = scalar(0.0)
+                lc = scalar(0.0)
+                wedge = int(0)
+                bond = int(-1)
+                m = found_hist[k]
+                if m >= 0:
+                    tangential = history.tangential[base + m]
+                    if history.gap[base + m] < scalar(0.0):
+                        # a loaded contact keeps its contact length (see contact_law.py)
+                        lc = history.lc[base + m]
+                        wedge = history.wedge[base + m]
+                    if wp.static(bonded):
+                        pb = history.bond[base + m]
+                        if pb >= 0:
+                            if bonds.intact[pb] != 0:
+                                bond = pb
+                cand.tangential[base + k] = tangential
+                cand.lc[base + k] = lc
+                cand.wedge[base + k] = wedge
+                cand.bond[base + k] = bond
         if wp.static(bonded):
-            break_lost_bonds(hist_partner, history.bond, bonds.intact, log, base, n_found, found_hist,
-                             info.step_index[w], info.status)
+            # An intact bond whose contact was not found this step is broken for good (LOST): a
+            # history slot that no candidate continues (a bond belongs to one slot, so a
+            # candidate continues the bond exactly when it continues the slot).
+            for m in range(wp.static(SLOTS)):
+                bond = history.bond[base + m]
+                if hist_partner[m] >= 0 and bond >= 0:
+                    if bonds.intact[bond] != 0:
+                        kept = int(0)
+                        for k in range(wp.static(SLOTS)):
+                            if k < n_found and found_hist[k] == m:
+                                kept = 1
+                        if kept == 0:
+                            bonds.intact[bond] = 0
+                            log_break(log, bond, int(BreakMode.LOST), info.step_index[w], info.status)
 
     return narrowphase
 
