@@ -234,10 +234,14 @@ def build_lists(precision: str, periodic: bool, slots: int, bonded: bool):
             if grid.rebuild_flag[w] == 0:
                 return
         layout = grid.layout[w]
-        # the node at the build's pose (the frames hold the present angle: zero turn at a build)
+        # the node at the build's pose: at a build the frames are those of the build's poses; a
+        # restored State's frames hold the present angle, turned back to the build's (a cosine
+        # and sine per partner segment, which at every build would cost most of the rebuild)
         qa = grid.build_q[a]
-        da = qa[2] - body_q[a][2]
-        arm_a = turned(frames.offset[i], wp.cos(da), wp.sin(da))
+        arm_a = frames.offset[i]
+        if force != 0:
+            da = qa[2] - body_q[a][2]
+            arm_a = turned(arm_a, wp.cos(da), wp.sin(da))
         cell = cell_of(vec2(qa[0], qa[1]) + arm_a - layout.origin, layout)
         capacity = grid.capacity
         n_items = wp.min(grid.cell_count[cell], capacity)
@@ -261,11 +265,15 @@ def build_lists(precision: str, periodic: bool, slots: int, bonded: bool):
             if kin_a != 0 and bodies.kinematic[b] != 0:
                 continue
             qb = grid.build_q[b]
-            db = qb[2] - body_q[b][2]
-            cb = wp.cos(db)
-            sb = wp.sin(db)
-            p0 = turned(offset[seg], cb, sb)
-            edge = turned(offset[node_next[seg]], cb, sb) - p0
+            p0 = offset[seg]
+            p1 = offset[node_next[seg]]
+            if force != 0:
+                db = qb[2] - body_q[b][2]
+                cb = wp.cos(db)
+                sb = wp.sin(db)
+                p0 = turned(p0, cb, sb)
+                p1 = turned(p1, cb, sb)
+            edge = p1 - p0
             d0 = vec2(qb[0] - qa[0], qb[1] - qa[1]) + p0 - arm_a
             if wp.static(periodic):
                 d0 = vec2(d0[0] - layout.period * wp.round(d0[0] / layout.period), d0[1])
