@@ -355,9 +355,9 @@ def batch_state(batch_model, states):
     shared = b.state()  # (each world keeps its own step count: members may start at different steps)
     for owner_of, fields in ((lambda s: s, STATE_FIELDS), (lambda s: s.contacts, CONTACT_FIELDS)):
         for f in fields:
-            arrays = [getattr(owner_of(s), f.name).numpy() for s in states]
             if f.name.startswith("node_list_"):
                 continue  # (made from the joined grid below)
+            arrays = [getattr(owner_of(s), f.name).numpy() for s in states]
             if f.name == "cell_items":
                 values = _join_cells(b, states, arrays)
             elif f.name == "rebuild_count":

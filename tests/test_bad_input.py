@@ -199,6 +199,10 @@ CASES = [
          r"cell_capacity must be an integer in \[4, 4096\] or None, got 2"),
     case("negative node list capacity", lambda: ContactOptions(node_list_capacity=-1), ValueError,
          r"node_list_capacity must be an integer in \[0, 256\] \(0: no node lists\), got -1"),
+    case("huge node list capacity", lambda: ContactOptions(node_list_capacity=257), ValueError,
+         r"node_list_capacity must be an integer in \[0, 256\] \(0: no node lists\), got 257"),
+    case("fractional node list capacity", lambda: ContactOptions(node_list_capacity=2.5), ValueError,
+         r"node_list_capacity must be an integer in \[0, 256\] \(0: no node lists\), got 2.5"),
     # -- time step ------------------------------------------------------------------------------------
     case("negative dt", lambda: simulator(dt=-1e-10), ValueError, r"dt must be a positive time step in s, got -1e-10"),
     case("zero dt", lambda: simulator(dt=0.0), ValueError, r"dt must be a positive time step in s, got 0.0"),

@@ -9,7 +9,6 @@ cell's order is that of the binning atomics in every run, so there they agree to
 """
 
 import numpy as np
-import pytest
 from scenes import make, random_packing
 from test_stability import _colliding_discs
 
@@ -97,8 +96,3 @@ def test_a_restored_state_makes_its_lists_again_and_goes_on_alike(device):
     sim.run(restored, control, 1500)
     _same(device, _final(model, state), _final(model, restored))
 
-
-@pytest.mark.parametrize("bad", [-1, 257, 2.5])
-def test_node_list_capacity_out_of_range_is_refused(bad):
-    with pytest.raises(ValueError, match=r"node_list_capacity must be an integer in \[0, 256\]"):
-        ContactOptions(node_list_capacity=bad)
