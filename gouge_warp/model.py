@@ -39,22 +39,32 @@ def polygon_properties(vertices: np.ndarray) -> tuple[float, np.ndarray, float]:
 
     Exact for any simple polygon (shoelace sums); positive area means counter-clockwise.
     """
-    x, y = vertices[:, 0], vertices[:, 1]
+    area, centroid, j_c = polygon_properties_batch(np.asarray(vertices, np.float64)[None])
+    return float(area[0]), centroid[0], float(j_c[0])
+
+
+def polygon_properties_batch(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`polygon_properties` of m polygons of the same vertex count at once, vertices
+    (m, n, 2) in m: areas (m,), centroids (m, 2), polar moments (m,). The same arithmetic, so
+    one polygon gives the same bits either way (a million-body model is built in seconds)."""
+    x, y = vertices[:, :, 0], vertices[:, :, 1]
     # work relative to the first vertex: round-off stays small far from the origin
-    x0, y0 = x[0], y[0]
+    x0, y0 = x[:, :1], y[:, :1]
     x, y = x - x0, y - y0
-    xn, yn = np.roll(x, -1), np.roll(y, -1)
+    xn, yn = np.roll(x, -1, axis=1), np.roll(y, -1, axis=1)
     cross = x * yn - xn * y
-    area = 0.5 * cross.sum()
-    if area == 0.0:
-        return 0.0, np.array([x0, y0]), 0.0
-    cx = ((x + xn) * cross).sum() / (6.0 * area)
-    cy = ((y + yn) * cross).sum() / (6.0 * area)
-    ixx = ((y * y + y * yn + yn * yn) * cross).sum() / 12.0
-    iyy = ((x * x + x * xn + xn * xn) * cross).sum() / 12.0
+    area = 0.5 * cross.sum(axis=1)
+    zero = area == 0.0
+    six_a = np.where(zero, 1.0, 6.0 * area)[:, None]  # (a zero-area polygon: its first vertex, 0)
+    cx = ((x + xn) * cross).sum(axis=1, keepdims=True) / six_a
+    cy = ((y + yn) * cross).sum(axis=1, keepdims=True) / six_a
+    ixx = ((y * y + y * yn + yn * yn) * cross).sum(axis=1) / 12.0
+    iyy = ((x * x + x * xn + xn * xn) * cross).sum(axis=1) / 12.0
     j_origin = ixx + iyy
-    j_c = j_origin - area * (cx * cx + cy * cy)
-    return float(area), np.array([cx + x0, cy + y0]), float(j_c)
+    j_c = j_origin - area * (cx[:, 0] * cx[:, 0] + cy[:, 0] * cy[:, 0])
+    centroid = np.concatenate([cx + x0, cy + y0], axis=1)
+    centroid[zero] = np.concatenate([x0, y0], axis=1)[zero]
+    return np.where(zero, 0.0, area), centroid, np.where(zero, 0.0, j_c)
 
 
 def validate_polygon(vertices, name: str) -> np.ndarray:
@@ -105,6 +115,16 @@ def _subdivide(vertices: np.ndarray, spacing: float | None) -> tuple[np.ndarray,
             nodes.append(p + (q - p) * (j / m))
             edge_of.append(k)
     return np.array(nodes), np.array(edge_of, dtype=np.int64)
+
+
+def _member(values: np.ndarray, keys: np.ndarray) -> np.ndarray:
+    """np.isin(values, keys) for integer keys, by a binary search in the sorted keys (np.isin
+    hashes or sorts both arrays: seconds for the million-body models)."""
+    keys = np.sort(keys)
+    if not len(keys):
+        return np.zeros(len(values), dtype=bool)
+    at = np.minimum(np.searchsorted(keys, values), len(keys) - 1)
+    return keys[at] == values
 
 
 @dataclass
@@ -201,6 +221,56 @@ class ModelBuilder:
         self.bodies.append(BodySpec(v, float(density), vel, False, int(grain), name))
         return idx
 
+    def add_bodies(self, vertices, density=DEFAULT_DENSITY, velocity=(0.0, 0.0), angular_velocity=0.0,
+                   grain=-1) -> np.ndarray:
+        """Add m dynamic polygons of the same vertex count at once: vertices (m, n, 2) in m (world,
+        CCW); density (kg/m^3), velocity (m/s, (2,) or (m, 2)), angular_velocity (rad/s) and
+        grain each one value for all or one per body. Returns their body indices.
+
+        The same bodies as m calls of :meth:`add_body`, checked together: a million bodies take
+        seconds, not minutes. Where any check fails, the bodies are added one by one, so the
+        error names the first bad body as add_body would (and none of them is added)."""
+        v = np.array(vertices, dtype=np.float64)  # (a copy: the bodies keep views of it)
+        if v.ndim != 3 or v.shape[2] != 2 or v.shape[1] < 3:
+            raise GeometryError(f"add_bodies: vertices must be an (m, n >= 3, 2) array, got shape {v.shape}")
+        m = len(v)
+        per_body = lambda x, shape: np.broadcast_to(np.asarray(x, dtype=np.float64), shape)  # noqa: E731
+        dens, vel = per_body(density, (m,)), per_body(velocity, (m, 2))
+        omega, grains = per_body(angular_velocity, (m,)), np.broadcast_to(np.asarray(grain, dtype=np.int64), (m,))
+        if not self._polygons_valid(v) or not np.all(np.isfinite(dens) & (dens > 0)):
+            before = len(self.bodies)
+            try:
+                for k in range(m):
+                    self.add_body(v[k], float(dens[k]), tuple(vel[k]), float(omega[k]), int(grains[k]))
+            except Exception:
+                del self.bodies[before:]
+                raise
+            return np.arange(before, len(self.bodies))
+        start = len(self.bodies)
+        self.bodies.extend(BodySpec(v[k], float(dens[k]), (float(vel[k, 0]), float(vel[k, 1]), float(omega[k])), False,
+                                    int(grains[k]), f"body {start + k}") for k in range(m))
+        return np.arange(start, start + m)
+
+    @staticmethod
+    def _polygons_valid(v: np.ndarray) -> bool:
+        """Whether every polygon of v (m, n, 2) passes validate_polygon unchanged (finite, no
+        repeated closing vertex, no zero-length edge, positive area, simple)."""
+        import shapely
+
+        if not np.all(np.isfinite(v)):
+            return False
+        if np.any(np.all(np.isclose(v[:, 0], v[:, -1]), axis=1)):
+            return False  # (validate_polygon drops a closing vertex: the one-by-one path does that)
+        edges = np.roll(v, -1, axis=1) - v
+        lengths = np.hypot(edges[..., 0], edges[..., 1])
+        scale = np.maximum(np.maximum(np.ptp(v[..., 0], axis=1), np.ptp(v[..., 1], axis=1)), 1e-300)
+        if np.any(lengths <= 1e-9 * scale[:, None]):
+            return False
+        area, _, _ = polygon_properties_batch(v)
+        if np.any(area <= 1e-12 * scale * scale):
+            return False
+        return bool(np.all(shapely.is_valid(shapely.polygons(v))))
+
     def add_wall(self, vertices, motion: str = "fixed", velocity=(0.0, 0.0), angular_velocity: float = 0.0,
                  name: str | None = None, periodic_span: bool = False, density: float = DEFAULT_DENSITY) -> int:
         """Add a rigid wall (a kinematic polygon) and return its body index.
@@ -262,12 +332,17 @@ class ModelBuilder:
         the start become intact bonds."""
         p = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
         n = len(self.bodies)
-        for i, j in p:
-            if not (0 <= i < n and 0 <= j < n) or i == j:
-                raise ValueError(f"bond pair ({i}, {j}) must name two different existing bodies (0..{n - 1})")
-            if self.bodies[i].kinematic or self.bodies[j].kinematic:
-                raise ValueError(f"bond pair ({i}, {j}): walls cannot be bonded")
-            self.bond_pairs.append((int(min(i, j)), int(max(i, j))))
+        i, j = p[:, 0], p[:, 1]
+        valid = (0 <= i) & (i < n) & (0 <= j) & (j < n) & (i != j)
+        kinematic = np.array([s.kinematic for s in self.bodies], dtype=bool)
+        wall = np.zeros(len(p), dtype=bool)
+        wall[valid] = kinematic[i[valid]] | kinematic[j[valid]]
+        if not valid.all() or wall.any():  # the first bad pair, and nothing added
+            k = int(np.argmax(~valid | wall))
+            if not valid[k]:
+                raise ValueError(f"bond pair ({i[k]}, {j[k]}) must name two different existing bodies (0..{n - 1})")
+            raise ValueError(f"bond pair ({i[k]}, {j[k]}): walls cannot be bonded")
+        self.bond_pairs.extend(zip(np.minimum(i, j).tolist(), np.maximum(i, j).tolist()))
 
     def set_domain(self, x0: float, y0: float, x1: float, y1: float) -> None:
         """The region the bodies stay in during the run (m): it sizes the broadphase grid.
@@ -422,31 +497,36 @@ class Model:
         m.input_vertices_np = np.concatenate([np.asarray(s.vertices, np.float64) for s in b.bodies]).reshape(-1, 2)
         m.input_vertex_start_np = np.concatenate([[0], np.cumsum([len(s.vertices) for s in b.bodies])]).astype(np.int64)
 
-        # mass properties and body-frame contours
+        # mass properties and body-frame contours, the polygons of one vertex count at a time
+        # (the same arithmetic as one by one: a million-body model builds in seconds)
         mass = np.zeros(m.n_bodies)
         inertia = np.zeros(m.n_bodies)
         area = np.zeros(m.n_bodies)
         q0 = np.zeros((m.n_bodies, 3))
-        qd0 = np.zeros((m.n_bodies, 3))
+        qd0 = np.array([s.velocity for s in b.bodies], dtype=np.float64).reshape(-1, 3)
         radius = np.zeros(m.n_bodies)
         perimeter = np.zeros(m.n_bodies)
-        dyn_seg = []
-        for k, s in enumerate(b.bodies):
-            a, c, j = polygon_properties(s.vertices)
-            area[k], mass[k], inertia[k] = a, s.density * a, s.density * j
-            q0[k, :2] = c
-            qd0[k] = s.velocity
-            local = s.vertices - c
-            radius[k] = np.hypot(local[:, 0], local[:, 1]).max()
-            e = np.roll(local, -1, axis=0) - local
-            perimeter[k] = np.hypot(e[:, 0], e[:, 1]).sum()
-            if not s.kinematic:
-                dyn_seg.append(np.hypot(e[:, 0], e[:, 1]))
+        density = np.array([s.density for s in b.bodies], dtype=np.float64)
+        n_vertices = np.diff(m.input_vertex_start_np)
+        groups = [(nv, np.flatnonzero(n_vertices == nv)) for nv in np.unique(n_vertices)]
+        dyn_seg = []  # (only their median is used: any order)
+        for nv, ks in groups:
+            verts = m.input_vertices_np[m.input_vertex_start_np[ks][:, None] + np.arange(nv)]
+            a, c, j = polygon_properties_batch(verts)
+            area[ks], mass[ks], inertia[ks] = a, density[ks] * a, density[ks] * j
+            q0[ks, :2] = c
+            local = verts - c[:, None, :]
+            radius[ks] = np.hypot(local[..., 0], local[..., 1]).max(axis=1)
+            e = np.roll(local, -1, axis=1) - local
+            seg = np.hypot(e[..., 0], e[..., 1])
+            perimeter[ks] = seg.sum(axis=1)
+            dyn_seg.append(seg[kin[ks] == 0].ravel())
         m.body_area_np, m.body_mass_np, m.body_inertia_np = area, mass, inertia
         m.body_radius_np, m.body_perimeter_np = radius, perimeter
         m.q0_np, m.qd0_np = q0, qd0
-        seg_all = np.concatenate(dyn_seg) if dyn_seg else np.concatenate(
-            [np.hypot(*(np.roll(s.vertices, -1, 0) - s.vertices).T) for s in b.bodies])
+        seg_all = np.concatenate(dyn_seg)
+        if not len(seg_all):  # walls only
+            seg_all = np.concatenate([np.hypot(*(np.roll(s.vertices, -1, 0) - s.vertices).T) for s in b.bodies])
         m.median_segment = float(np.median(seg_all))
         dyn_size = np.sqrt(area[kin == 0]) if m.n_dynamic else np.sqrt(area)
         m.median_size = float(np.median(dyn_size))
@@ -461,18 +541,31 @@ class Model:
 
         # contour nodes (vertices plus optional edge nodes)
         wall_spacing = opt.wall_node_spacing or m.median_segment
-        nodes_local, node_body, seg_active, starts = [], [], [], [0]
-        for k, s in enumerate(b.bodies):
-            spacing = wall_spacing if s.kinematic else opt.node_spacing
-            pts, edge_of = _subdivide(s.vertices - q0[k, :2], spacing)
-            nodes_local.append(pts)
-            node_body.append(np.full(len(pts), k, dtype=np.int32))
-            seg_active.append(np.array([0 if e in s.open_edges else 1 for e in edge_of], dtype=np.int32))
-            starts.append(starts[-1] + len(pts))
-        node_local = np.concatenate(nodes_local)
-        m.node_body_np = np.concatenate(node_body)
-        m.seg_active_np = np.concatenate(seg_active)
-        m.body_node_start_np = np.array(starts, dtype=np.int32)
+        # a body with evenly spaced nodes or open edges is subdivided alone; the others (nodes at
+        # the vertices) a vertex count at a time, by _subdivide's arithmetic
+        alone = [k for k, s in enumerate(b.bodies) if (wall_spacing if s.kinematic else opt.node_spacing) or s.open_edges]
+        own = {}
+        for k in alone:
+            s = b.bodies[k]
+            pts, edge_of = _subdivide(s.vertices - q0[k, :2], wall_spacing if s.kinematic else opt.node_spacing)
+            own[k] = (pts, np.array([0 if e in s.open_edges else 1 for e in edge_of], dtype=np.int32))
+        n_body_nodes = n_vertices.copy()
+        for k, (pts, _) in own.items():
+            n_body_nodes[k] = len(pts)
+        starts = np.concatenate([[0], np.cumsum(n_body_nodes)])
+        node_local = np.zeros((int(starts[-1]), 2))
+        m.seg_active_np = np.ones(len(node_local), dtype=np.int32)
+        is_alone = np.zeros(m.n_bodies, dtype=bool)
+        is_alone[alone] = True
+        for nv, ks in groups:
+            ks = ks[~is_alone[ks]]
+            local = m.input_vertices_np[m.input_vertex_start_np[ks][:, None] + np.arange(nv)] - q0[ks, None, :2]
+            node_local[starts[ks][:, None] + np.arange(nv)] = local + (np.roll(local, -1, axis=1) - local) * (0 / 1)
+        for k, (pts, active) in own.items():
+            node_local[starts[k]:starts[k + 1]] = pts
+            m.seg_active_np[starts[k]:starts[k + 1]] = active
+        m.node_body_np = np.repeat(np.arange(m.n_bodies, dtype=np.int32), n_body_nodes)
+        m.body_node_start_np = starts.astype(np.int32)
         m.n_nodes = len(node_local)
         idx = np.arange(m.n_nodes)
         start_of = m.body_node_start_np[m.node_body_np]
@@ -654,7 +747,7 @@ class Model:
             a = self.node_body_np[node]
             key = np.minimum(a, partner).astype(np.int64) * self.n_bodies + np.maximum(a, partner)
             pair_key = self.bond_pairs_np[:, 0] * self.n_bodies + self.bond_pairs_np[:, 1]
-            sel = np.flatnonzero((partner >= 0) & np.isin(key, pair_key) & (np.abs(gap) <= self.law.gap_ini))
+            sel = np.flatnonzero((partner >= 0) & _member(key, pair_key) & (np.abs(gap) <= self.law.gap_ini))
             # The bond table in a canonical order, by node then partner: a node's slots are in the
             # order its cell lists them, which on CUDA depends on the atomics of the grid build,
             # and a resume rebuilds the model and checks the table against the checkpoint's. (On
@@ -664,7 +757,7 @@ class Model:
             lc, wedge = self._bond_contact_lengths(bond_node, bond_partner, node, partner, gap)
             self._set_bonds(bond_node, bond_partner, gap[sel].astype(np.float64),
                             cand["segment"][sel].astype(np.int32), lc, cand["xi"][sel].astype(np.float64), wedge)
-            self.bonds_missing = self.bond_pairs_np[~np.isin(pair_key, np.unique(key[sel]))]
+            self.bonds_missing = self.bond_pairs_np[~_member(pair_key, key[sel])]
         self._initial_slots()
 
     def _initial_slots(self) -> None:
@@ -673,11 +766,12 @@ class Model:
         partner = np.full(self.n_slots, -1, dtype=np.int32)
         bond = np.full(self.n_slots, -1, dtype=np.int32)
         if self.n_bonds:
-            k_of = np.zeros(len(self.bond_node_np), dtype=np.int64)
-            seen: dict[int, int] = {}
-            for j, node in enumerate(self.bond_node_np):
-                k_of[j] = seen.get(int(node), 0)
-                seen[int(node)] = k_of[j] + 1
+            # k_of: how many bonds of the same node come before this one in the table
+            order = np.argsort(self.bond_node_np, kind="stable")
+            node_sorted = self.bond_node_np[order]
+            first = np.searchsorted(node_sorted, node_sorted, side="left")
+            k_of = np.empty(len(order), dtype=np.int64)
+            k_of[order] = np.arange(len(order)) - first
             sl = self.bond_node_np.astype(np.int64) * self.slots + k_of
             partner[sl] = self.bond_partner_np
             bond[sl] = np.arange(self.n_bonds, dtype=np.int32)
@@ -698,12 +792,13 @@ class Model:
         once, the length cannot switch with a neighbour's state during the run, which keeps the
         bonded force derivable from a potential.
         """
-        touching = set(zip(bond_node.tolist(), bond_partner.tolist()))
+        # (node, partner) pairs as one int64 key each: a set lookup per bond, vectorised
+        key = lambda node, partner: node.astype(np.int64) * self.n_bodies + partner  # noqa: E731
         over = (cand_partner >= 0) & (cand_gap < 0)
-        touching |= set(zip(cand_node[over].tolist(), cand_partner[over].tolist()))
+        touching = np.concatenate([key(bond_node, bond_partner), key(cand_node[over], cand_partner[over])])
         prev, nxt = self.node_prev_np[bond_node], self.node_next_np[bond_node]
-        f_prev = np.array([(int(p), int(b)) in touching for p, b in zip(prev, bond_partner)], dtype=np.float64)
-        f_next = np.array([(int(n), int(b)) in touching for n, b in zip(nxt, bond_partner)], dtype=np.float64)
+        f_prev = _member(key(prev, bond_partner), touching).astype(np.float64)
+        f_next = _member(key(nxt, bond_partner), touching).astype(np.float64)
         len_prev, len_next = self.seg_length_np[prev], self.seg_length_np[bond_node]
         one_side = (f_prev + f_next) == 1
         lc = np.where(one_side, 0.5 * (f_prev * len_prev + f_next * len_next), 0.5 * (len_prev + len_next))

@@ -80,6 +80,22 @@ def bonds(pair, wall=False):
     b.add_bonds([pair])
 
 
+def add_bodies(polygons, **kw):
+    """Three squares side by side, the one at index 1 replaced by ``polygons`` where given."""
+    v = np.stack([rect(2 * k * A, 0, A, A) for k in range(3)])
+    b = ModelBuilder()
+    b.add_body(rect(0, 4 * A, A, A))
+    b.add_bodies(v if polygons is None else np.concatenate([v[:1], [polygons], v[2:]]), **kw)
+
+
+def bond_list(pairs):
+    b = ModelBuilder()
+    for k in range(3):
+        b.add_body(rect(2 * k * A, 0, A, A))
+    b.add_wall(rect(0, -2 * A, 6 * A, A))
+    b.add_bonds(pairs)
+
+
 def case(what, call, error, pattern):
     return pytest.param(call, error, pattern, id=what)
 
@@ -170,12 +186,27 @@ CASES = [
          r"^left wall: vertices are clockwise"),
     case("zero density body", lambda: add_body(rect(0, 0, A, A), density=0.0), ValueError,
          r"density of grain 7 must be in \(0, inf\) kg/m\^3"),
+    # add_bodies checks them together, and names the first bad one as add_body would
+    case("add_bodies: clockwise polygon", lambda: add_bodies(rect(2 * A, 0, A, A)[::-1]), GeometryError,
+         r"^body 2: vertices are clockwise"),
+    case("add_bodies: self-intersecting polygon", lambda: add_bodies(np.array(BOWTIE) + [2 * A, 0]),
+         GeometryError, r"^body 2: polygon is not simple"),
+    case("add_bodies: NaN vertex", lambda: add_bodies(np.where(np.eye(4, 2, dtype=bool), math.nan, rect(2 * A, 0, A, A))),
+         GeometryError, r"^body 2: vertices contain NaN or inf"),
+    case("add_bodies: one density zero", lambda: add_bodies(None, density=[2700.0, 0.0, 2700.0]), ValueError,
+         r"density of body 2 must be in \(0, inf\) kg/m\^3"),
+    case("add_bodies: not an (m, n, 2) array", lambda: ModelBuilder().add_bodies(rect(0, 0, A, A)), GeometryError,
+         r"add_bodies: vertices must be an \(m, n >= 3, 2\) array, got shape \(4, 2\)"),
     # -- builder, options, model -------------------------------------------------------------------------
     case("unknown wall motion", lambda: ModelBuilder().add_wall(rect(0, 0, A, A), motion="spin", name="platen"),
          ValueError, r"motion of platen must be 'fixed', 'velocity' or 'servo', got 'spin'"),
     case("bond to a wall", lambda: bonds((0, 1), wall=True), ValueError, r"bond pair \(0, 1\): walls cannot be bonded"),
     case("bond of a body with itself", lambda: bonds((0, 0)), ValueError,
          r"bond pair \(0, 0\) must name two different existing bodies \(0\.\.0\)"),
+    case("the first bad pair of a list is named (out of range)", lambda: bond_list([(0, 1), (1, 7), (0, 3)]),
+         ValueError, r"bond pair \(1, 7\) must name two different existing bodies \(0\.\.3\)"),
+    case("the first bad pair of a list is named (a wall)", lambda: bond_list([(0, 1), (2, 3), (1, 9)]),
+         ValueError, r"bond pair \(2, 3\): walls cannot be bonded"),
     case("bonds without a bonded law", bonds_without_bonded_law, ValueError,
          r"bond pairs were declared but the contact law has no bonds \(give k_bond, t_bond, c_bond\)"),
     case("inverted domain", lambda: ModelBuilder().set_domain(1.0, 0.0, 0.0, 1.0), ValueError,
@@ -271,6 +302,20 @@ def test_bad_input_builder_names_the_body_and_keeps_the_others():
     with pytest.raises(GeometryError, match=r"^subgrain 5: polygon is not simple"):
         b.add_body(np.array(BOWTIE) + [20 * A, 0], name="subgrain 5")
     assert [s.name for s in b.bodies] == [f"subgrain {k}" for k in range(5)]
+
+
+def test_bad_input_add_bodies_and_add_bonds_add_nothing_when_one_is_bad():
+    b = ModelBuilder()
+    b.add_body(rect(0, 4 * A, A, A))
+    v = np.stack([rect(2 * k * A, 0, A, A) for k in range(3)])
+    v[2] = v[2][::-1]
+    with pytest.raises(GeometryError, match=r"^body 3: vertices are clockwise"):
+        b.add_bodies(v)
+    assert len(b.bodies) == 1
+    b.add_bodies(v[:2])
+    with pytest.raises(ValueError, match=r"bond pair \(1, 5\)"):
+        b.add_bonds([(0, 1), (1, 5)])
+    assert b.bond_pairs == []
 
 
 # -- the command line -------------------------------------------------------------------------------------
