@@ -117,3 +117,69 @@ def stage_commands(model, sim, state, control) -> dict:
     return {"broadphase": broadphase.launch(model, state, True), "narrowphase": narrowphase.launch(model, state, True),
             "law": contact_law.launch(model, state, dt, True),
             "integrate": integrate.launch(model, state, control, dt, True)}
+
+
+def bonded_packing(builder_cls, n: int, r: float, grain_size: int = 40, seed: int = 0,
+                   strain_rate: float = 5e3, density: float = 2700.0):
+    """A loaded packing of n bonded hexagonal subgrains: the bonded case of the throughput
+    benchmark (#14's "packing of 1e6 bonded subgrains").
+
+    The hexagons (circumradius r, m) tile a slab edge to edge, as the Voronoi subgrains of a
+    grain do. They are grouped into grains of about ``grain_size`` hexagons (the Voronoi cells
+    of random grain seeds on the lattice); neighbours of the same grain are declared bonded,
+    neighbours of different grains meet at a free contact of zero gap. Fixed walls close the
+    slab on three sides and the top wall moves down; every body starts with the velocity of a
+    uniform vertical compression at ``strain_rate`` (1/s), the top wall with the one of its
+    height, so that from the first step every bond and every grain contact is loaded, not only
+    the layers next to the moving wall, and the load after a given time is the same at every n
+    (at the default, a strain of about 1e-3, some 40 MPa, after the 3000 steps of a
+    throughput measurement).
+
+    Built with numpy (no per-body geometry beyond add_body), so that 1e6 bodies take a minute.
+    Returns (builder, bond_pairs, height).
+    """
+    rng = np.random.default_rng(seed)
+    w = np.sqrt(3.0) * r  # flat-to-flat width: the horizontal pitch
+    cols = max(2, int(round(np.sqrt(2.0 * n))))  # about twice as wide as high
+    rows = int(np.ceil(n / cols))
+    k = np.arange(n)
+    i, j = k % cols, k // cols
+    cx = (i + 0.5 + 0.5 * (j % 2)) * w
+    cy = r + 1.5 * r * j
+    width, height = (cols + 0.5) * w, 1.5 * r * (rows - 1) + 2 * r
+    # grains: each hexagon belongs to its nearest grain seed (a Voronoi partition of the lattice)
+    n_grains = max(1, n // grain_size)
+    seeds = np.stack([rng.uniform(0, width, n_grains), rng.uniform(0, height, n_grains)], 1)
+    from scipy.spatial import cKDTree
+
+    grain = cKDTree(seeds).query(np.stack([cx, cy], 1))[1]
+    b = builder_cls()
+    a = np.pi / 6 + np.pi / 3 * np.arange(6)  # pointy-top hexagons: flats face the row's neighbours
+    ring = r * np.stack([np.cos(a), np.sin(a)], 1)
+    centres = np.stack([cx, cy], 1)
+    b.add_bodies(ring[None] + centres[:, None], density=density,
+                 velocity=np.stack([np.zeros(n), -strain_rate * cy], 1), grain=grain)
+    # lattice neighbours: east in the row, and the two above (offset by the row's parity)
+    nb = [(k[i + 1 < cols], k[i + 1 < cols] + 1)]
+    up = j + 1 < rows
+    for di in (0, 1):
+        # a row's hexagon touches, in the row above, the one at the same column and the one
+        # left (even rows) or right (odd rows) of it
+        shift = np.where(j % 2 == 0, di - 1, di)
+        ii = i + shift
+        ok = up & (ii >= 0) & (ii < cols)
+        nb.append((k[ok], (j[ok] + 1) * cols + ii[ok]))
+    pa = np.concatenate([p for p, _ in nb])
+    pb = np.concatenate([q for _, q in nb])
+    keep = (pb < n) & (grain[pa] == grain[np.minimum(pb, n - 1)])
+    pairs = np.stack([pa[keep], pb[keep]], 1)
+    b.add_bonds(pairs)
+    t = 2 * r
+    plate = lambda y0, y1: np.array([[-t, y0], [width + t, y0], [width + t, y1], [-t, y1]])  # noqa: E731
+    b.add_wall(plate(-t, 0.0), name="bottom")
+    b.add_wall(plate(height, height + t), motion="velocity", velocity=(0.0, -strain_rate * height),
+               name="top")
+    b.add_wall(np.array([[-t, 0], [0, 0], [0, height], [-t, height]]), name="left")
+    b.add_wall(np.array([[width, 0], [width + t, 0], [width + t, height], [width, height]]), name="right")
+    b.set_domain(-2 * t, -2 * t, width + 2 * t, height + 2 * t)
+    return b, pairs, height

@@ -15,7 +15,8 @@
 #   CONTINUE=shear NEW=brazilian RUN_TESTS=1 RESTART=1 AGREE=1 TESTS_T=300 REF_WALL=1100
 #   MAIN_END=560 ... continue       (carry .gpu/b; the shear ~12 min of an idle GPU, the Brazilian
 #   reference ~11-14 min), then ... resume (the same warm machine; SWEEPS=brazilian_loading_rate_reference
-#   if time is left), and last TP_N="1000 16000 64000 250000" TP_T=240 COHORT_N=20 ... bench
+#   if time is left), and last TP_N="1000 16000 64000 250000" TP_T=240 BONDED_N="1000 16000 250000 1000000"
+#   COHORT_N=20 ... bench
 #   (throughput and the cohort want the GPU to themselves: after the runs have stopped).
 # Costs measured on an H100
 # (old law, RESULTS.md): shear reference ~15 min, oedometer ~4 min, Brazilian at 1 mm/s ~14 min,
@@ -211,6 +212,17 @@ case "${1:-main}" in
       timeout ${TP_T:-60} python3 benchmarks/throughput.py --device $DEV --n $TP_N --periodic no --steps 1000 \
         --precision float64 --no-save > "$LOGS/throughput.log" 2>&1
       echo "throughput rc=$? at $(elapsed) s"; grep "N=" "$LOGS/throughput.log"
+      # BONDED_N="1000 16000 250000 1000000": the loaded bonded packing (#14's 1e6 bonded
+      # subgrains), then the bandwidth floor of both packings (benchmarks/bandwidth_floor.py)
+      if [ -n "${BONDED_N:-}" ]; then
+        timeout ${BONDED_T:-240} python3 benchmarks/throughput.py --device $DEV --case bonded --n $BONDED_N \
+          --steps 1000 --precision float64 > "$LOGS/throughput_bonded.log" 2>&1
+        echo "throughput bonded rc=$? at $(elapsed) s"; grep "N=" "$LOGS/throughput_bonded.log"
+        timeout ${FLOOR_T:-150} python3 benchmarks/bandwidth_floor.py --device $DEV --case packing bonded brazilian \
+          --n ${FLOOR_N:-64000 1000000} > "$LOGS/bandwidth_floor.log" 2>&1
+        echo "bandwidth floor rc=$? at $(elapsed) s"; grep -E "N=|bandwidth" "$LOGS/bandwidth_floor.log"
+        cp benchmarks/results/throughput.json benchmarks/results/bandwidth_floor.json "$LOGS/" 2>/dev/null  # (in logs.tgz)
+      fi
       # COHORT_N=20: a batched Brazilian cohort against one by one (benchmarks/cohort.py)
       if [ -n "${COHORT_N:-}" ]; then
         timeout ${COHORT_T:-150} python3 benchmarks/cohort.py --scene brazilian --preset tiny --n-worlds $COHORT_N \
