@@ -15,8 +15,8 @@
 #   CONTINUE=shear NEW=brazilian RUN_TESTS=1 RESTART=1 AGREE=1 TESTS_T=300 REF_WALL=1100
 #   MAIN_END=560 ... continue       (carry .gpu/b; the shear ~12 min of an idle GPU, the Brazilian
 #   reference ~11-14 min), then ... resume (the same warm machine; SWEEPS=brazilian_loading_rate_reference
-#   if time is left), and last TP_N="1000 16000 64000 250000" TP_T=240 BONDED_N="1000 16000 250000 1000000"
-#   COHORT_N=20 ... bench
+#   if time is left), and last TP_N="1000 16000 64000 250000" TP_T=240 COHORT_N=20 ... bench, then
+#   ... bonded (the 1e6 bonded packing and the bandwidth floor, ~6-9 min)
 #   (throughput and the cohort want the GPU to themselves: after the runs have stopped).
 # Costs measured on an H100
 # (old law, RESULTS.md): shear reference ~15 min, oedometer ~4 min, Brazilian at 1 mm/s ~14 min,
@@ -193,42 +193,42 @@ case "${1:-main}" in
     start_sweeps
     sleep 2; wait_until "${MAIN_END:-560}"
     progress; pack; pack_checkpoints ;;
-  check|tests|bench)
+  check|tests|bench|bonded)
     # a short lease: set up, the CUDA tests of this tree, a quick throughput; nothing in the
     # background. `tests` stops after the tests and `bench` skips them (on a machine that may be
-    # taken back mid-call, two shorter calls each bring their results home).
+    # taken back mid-call, two shorter calls each bring their results home). `bonded`: the
+    # loaded bonded packing (#14's 1e6 bonded subgrains; BONDED_N) and the bandwidth floor
+    # (benchmarks/bandwidth_floor.py; FLOOR_N), its own call: a 1e6 build takes a minute or two.
     nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$LOGS/gpu.txt" 2>&1
     if ! PYTHONPATH=/tmp/gpusite python3 -c "import warp" 2>/dev/null; then
       setup > "$LOGS/setup.log" 2>&1 || { cat "$LOGS/setup.log"; exit 1; }
     fi
     install_tree && env_on
     echo "setup done at $(elapsed) s"
-    if [ "$1" != bench ]; then
+    if [ "$1" = check ] || [ "$1" = tests ]; then
       GOUGE_WARP_TEST_DEVICES=$DEV timeout $TESTS_T python3 -m pytest -q -p no:cacheprovider -k cuda tests/ \
         > "$LOGS/tests.log" 2>&1
       echo "tests rc=$? at $(elapsed) s"; tail -n 12 "$LOGS/tests.log"
     fi
-    if [ "$1" != tests ]; then
+    if [ "$1" = check ] || [ "$1" = bench ]; then
       timeout ${TP_T:-60} python3 benchmarks/throughput.py --device $DEV --n $TP_N --periodic no --steps 1000 \
         --precision float64 --no-save > "$LOGS/throughput.log" 2>&1
       echo "throughput rc=$? at $(elapsed) s"; grep "N=" "$LOGS/throughput.log"
-      # BONDED_N="1000 16000 250000 1000000": the loaded bonded packing (#14's 1e6 bonded
-      # subgrains), then the bandwidth floor of both packings (benchmarks/bandwidth_floor.py)
-      if [ -n "${BONDED_N:-}" ]; then
-        timeout ${BONDED_T:-240} python3 benchmarks/throughput.py --device $DEV --case bonded --n $BONDED_N \
-          --steps 1000 --precision float64 > "$LOGS/throughput_bonded.log" 2>&1
-        echo "throughput bonded rc=$? at $(elapsed) s"; grep "N=" "$LOGS/throughput_bonded.log"
-        timeout ${FLOOR_T:-150} python3 benchmarks/bandwidth_floor.py --device $DEV --case packing bonded brazilian \
-          --n ${FLOOR_N:-64000 1000000} > "$LOGS/bandwidth_floor.log" 2>&1
-        echo "bandwidth floor rc=$? at $(elapsed) s"; grep -E "N=|bandwidth" "$LOGS/bandwidth_floor.log"
-        cp benchmarks/results/throughput.json benchmarks/results/bandwidth_floor.json "$LOGS/" 2>/dev/null  # (in logs.tgz)
-      fi
       # COHORT_N=20: a batched Brazilian cohort against one by one (benchmarks/cohort.py)
       if [ -n "${COHORT_N:-}" ]; then
         timeout ${COHORT_T:-150} python3 benchmarks/cohort.py --scene brazilian --preset tiny --n-worlds $COHORT_N \
           --device $DEV ${COHORT_SET:-} > "$LOGS/cohort.log" 2>&1
         echo "cohort rc=$? at $(elapsed) s"; tail -n 4 "$LOGS/cohort.log"
       fi
+    fi
+    if [ "$1" = bonded ]; then
+      timeout ${BONDED_T:-300} python3 benchmarks/throughput.py --device $DEV --case bonded \
+        --n ${BONDED_N:-1000 16000 250000 1000000} --steps 1000 --precision float64 > "$LOGS/throughput_bonded.log" 2>&1
+      echo "throughput bonded rc=$? at $(elapsed) s"; grep "N=" "$LOGS/throughput_bonded.log"
+      timeout ${FLOOR_T:-240} python3 benchmarks/bandwidth_floor.py --device $DEV --case packing bonded brazilian \
+        --n ${FLOOR_N:-250000 1000000} > "$LOGS/bandwidth_floor.log" 2>&1
+      echo "bandwidth floor rc=$? at $(elapsed) s"; grep -E "N=|bandwidth" "$LOGS/bandwidth_floor.log"
+      cp benchmarks/results/throughput.json benchmarks/results/bandwidth_floor.json "$LOGS/" 2>/dev/null  # (in logs.tgz)
     fi
     pack ;;
   stage-runs)

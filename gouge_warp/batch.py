@@ -107,6 +107,9 @@ def batch_models(models) -> "Model":
     b.n_bonds, b.n_cells = int(b.starts.bond[-1]), int(b.starts.cell[-1])
     b.n_dynamic = sum(m.n_dynamic for m in models)
     b.cell_capacity = max(m.cell_capacity for m in models)
+    if b.n_cells * b.cell_capacity > 2**31 - 1:  # (one int32-indexed array of grid items)
+        raise ValueError(f"a batch of {len(models)} worlds would have {b.n_cells} grid cells of {b.cell_capacity} "
+                         "segments, more than 2^31 - 1 items: batch fewer worlds together (--batch)")
     b.node_list_capacity = max(m.node_list_capacity for m in models)
     b.body_names = [f"world {k}: {name}" for k, m in enumerate(models) for name in m.body_names]
     b.body_motion = [x for m in models for x in m.body_motion]

@@ -10,27 +10,48 @@ from .kernels.types import Status, StatusEntry
 from .state import State
 
 
+def max_cell_capacity(n_cells: int) -> int:
+    """The largest cell capacity whose grid items (n_cells x capacity, one int32-indexed array
+    and int32 index arithmetic in the kernels) stay below 2^31."""
+    return (2**31 - 1) // max(int(n_cells), 1)
+
+
 def detect_contacts(model) -> dict[str, np.ndarray]:
     """Run the broadphase and narrowphase once on the initial poses; return the candidates.
 
     Also fixes ``model.cell_capacity`` when the options leave it open: eight times the largest
     initial need (compaction and fragments crowd cells during a run: a crushed zone under a
-    Brazilian platen needed 126 where 30 were needed at the start), at least 128.
+    Brazilian platen needed 126 where 30 were needed at the start), at least 128, at most what
+    keeps the grid's items below 2^31 (:func:`max_cell_capacity`).
     """
+    # The grid's items (cells x capacity) are one int32-indexed array: a million-subgrain
+    # packing has 1e7 cells, where 256 per cell would not fit. Above that limit the default
+    # capacity keeps less than its margin (a cell that overflows later stops the run, naming
+    # the option); a capacity that cannot hold even the initial need is an error.
+    limit = max_cell_capacity(model.n_cells)
+    given = model.options.cell_capacity
+    if given is not None and given > limit:
+        raise ValueError(f"ContactOptions.cell_capacity = {given}: {model.n_cells} grid cells of {given} segments "
+                         f"are more than 2^31 - 1 items; at most {limit} here (or a tighter domain: set_domain)")
     if not hasattr(model, "cell_capacity"):
-        model.cell_capacity = model.options.cell_capacity or 256
+        model.cell_capacity = given or min(256, limit)
     while True:
         state = State(model)
         broadphase.launch(model, state)
         narrowphase.launch(model, state)
         status = state.status.numpy()
-        if status[StatusEntry.FLAGS] & Status.CELL_OVERFLOW and model.options.cell_capacity is None:
-            model.cell_capacity = int(status[StatusEntry.NEEDED_CELL]) * 2
+        if status[StatusEntry.FLAGS] & Status.CELL_OVERFLOW and given is None:
+            need = int(status[StatusEntry.NEEDED_CELL])
+            if need > limit:
+                raise ValueError(f"a grid cell needs {need} segments at the start, and {model.n_cells} cells of "
+                                 f"{need} are more than 2^31 - 1 items (at most {limit} per cell): set a tighter "
+                                 "domain (ModelBuilder.set_domain)")
+            model.cell_capacity = min(need * 2, limit)
             continue
         break
     counts = state.contacts.cell_count.numpy()
-    if model.options.cell_capacity is None:
-        model.cell_capacity = int(max(128, 8 * counts.max()))
+    if given is None:
+        model.cell_capacity = int(min(max(128, 8 * counts.max()), limit))
     c = state.contacts
     return dict(partner=c.candidate_partner.numpy(), gap=c.candidate_gap.numpy(), segment=c.candidate_segment.numpy(),
                 xi=c.candidate_xi.numpy(), status=status, max_cell_count=int(counts.max()))

@@ -96,6 +96,15 @@ def bond_list(pairs):
     b.add_bonds(pairs)
 
 
+def huge_grid(cell_capacity):
+    """Two squares in a 45 mm domain: 2e7 cells of 10 um (the int32 grid items allow 106 each)."""
+    b = ModelBuilder()
+    b.add_body(rect(0, 0, A, A))
+    b.add_body(rect(0, 2 * A, A, A))
+    b.set_domain(0.0, 0.0, 0.045, 0.045)
+    b.finalize(ContactLaw(**LAW), device="cpu", options=ContactOptions(cell_capacity=cell_capacity))
+
+
 def case(what, call, error, pattern):
     return pytest.param(call, error, pattern, id=what)
 
@@ -209,6 +218,9 @@ CASES = [
          ValueError, r"bond pair \(2, 3\): walls cannot be bonded"),
     case("bonds without a bonded law", bonds_without_bonded_law, ValueError,
          r"bond pairs were declared but the contact law has no bonds \(give k_bond, t_bond, c_bond\)"),
+    case("cell capacity past the int32 grid", lambda: huge_grid(128), ValueError,
+         r"ContactOptions.cell_capacity = 128: 20250000 grid cells of 128 segments are more than 2\^31 - 1 items; "
+         r"at most 106 here"),
     case("inverted domain", lambda: ModelBuilder().set_domain(1.0, 0.0, 0.0, 1.0), ValueError,
          r"domain must have x1 > x0 and y1 > y0"),
     case("zero period", lambda: ModelBuilder(periodic_x=(0.0, 0.0)), ValueError,
