@@ -234,9 +234,17 @@ class ModelBuilder:
         if v.ndim != 3 or v.shape[2] != 2 or v.shape[1] < 3:
             raise GeometryError(f"add_bodies: vertices must be an (m, n >= 3, 2) array, got shape {v.shape}")
         m = len(v)
-        per_body = lambda x, shape: np.broadcast_to(np.asarray(x, dtype=np.float64), shape)  # noqa: E731
-        dens, vel = per_body(density, (m,)), per_body(velocity, (m, 2))
-        omega, grains = per_body(angular_velocity, (m,)), np.broadcast_to(np.asarray(grain, dtype=np.int64), (m,))
+
+        def per_body(x, name: str, shape: tuple, dtype=np.float64):
+            try:
+                return np.broadcast_to(np.asarray(x, dtype=dtype), shape)
+            except (ValueError, TypeError):
+                raise ValueError(f"add_bodies: {name} must be one value or one per body, shape {shape[1:] or '()'} or "
+                                 f"{shape}, got {np.shape(x)}") from None
+
+        dens, vel = per_body(density, "density", (m,)), per_body(velocity, "velocity", (m, 2))
+        omega = per_body(angular_velocity, "angular_velocity", (m,))
+        grains = per_body(grain, "grain", (m,), np.int64)
         if not self._polygons_valid(v) or not np.all(np.isfinite(dens) & (dens > 0)):
             before = len(self.bodies)
             try:

@@ -204,6 +204,8 @@ CASES = [
          GeometryError, r"^body 2: vertices contain NaN or inf"),
     case("add_bodies: one density zero", lambda: add_bodies(None, density=[2700.0, 0.0, 2700.0]), ValueError,
          r"density of body 2 must be in \(0, inf\) kg/m\^3"),
+    case("add_bodies: a velocity per body of the wrong shape", lambda: add_bodies(None, velocity=np.zeros((3, 3))),
+         ValueError, r"add_bodies: velocity must be one value or one per body, shape \(2,\) or \(3, 2\), got \(3, 3\)"),
     case("add_bodies: not an (m, n, 2) array", lambda: ModelBuilder().add_bodies(rect(0, 0, A, A)), GeometryError,
          r"add_bodies: vertices must be an \(m, n >= 3, 2\) array, got shape \(4, 2\)"),
     # -- builder, options, model -------------------------------------------------------------------------
