@@ -2,9 +2,10 @@
 estimate, and the status word turned into Python exceptions.
 
 A step is a fixed sequence of kernel launches with no host read, no allocation and no Python
-branch on device values, so it is captured once in a CUDA graph and replayed. On the CPU the
-launches are pre-recorded (``record_cmd``), which cuts Python's per-launch cost about sixfold.
-The host reads the status word every ``check_interval`` steps.
+branch on device values, so it is captured once in a graph and replayed: a CUDA graph, or on
+the CPU Warp's captured launch list (replayed in C++), where the rebuild's launches sit in a
+conditional node on the grid's rebuild flag. The host reads the status word every
+``check_interval`` steps.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from .errors import BufferOverflowError, InstabilityError
 from .kernels import broadphase, contact_law, integrate, narrowphase
 from .kernels.types import Status, StatusEntry
 
-GRAPH_STEPS = 16  # steps per captured CUDA graph
+GRAPH_STEPS = 16  # steps per captured graph
 
 
 class Simulator:
@@ -29,11 +30,15 @@ class Simulator:
     None: each world's dt_safety times its own critical step), and ``self.dt`` that tuple.
     dt_safety: fraction of the critical step estimate, in (0, 1]; larger values are refused.
     check_interval: steps between host reads of the status word (overflows, blow-ups).
-    use_graph: capture the step in a CUDA graph on CUDA devices (ignored on the CPU).
+    use_graph: capture GRAPH_STEPS steps in a graph and replay it (a CUDA graph, or on the CPU
+        Warp's captured launch list, replayed in C++: 0.7 us a launch instead of 10 us from
+        Python); False replays recorded launches from Python.
+    conditional_rebuild: the rebuild's launches in a conditional graph node, run only on a
+        rebuild step (None: on the CPU, not on CUDA).
     """
 
     def __init__(self, model, dt: float | None = None, dt_safety: float = 0.7, check_interval: int = 200,
-                 use_graph: bool = True):
+                 use_graph: bool = True, conditional_rebuild: bool | None = None):
         if not (isinstance(dt_safety, (int, float)) and math.isfinite(dt_safety) and 0 < dt_safety <= 1.0):
             raise ValueError(f"dt_safety must be in (0, 1] (fraction of the critical time step), got {dt_safety!r}")
         if not (isinstance(check_interval, (int, np.integer)) and check_interval >= 1):
@@ -53,7 +58,13 @@ class Simulator:
                 dt = dt[0]
             self.dt = self.validate_dt(dt)
         self.check_interval = int(check_interval)
-        self.use_graph = use_graph and model.device.startswith("cuda")
+        self.use_graph = bool(use_graph)
+        # A conditional graph node for the rebuild's launches: on the CPU (Warp's own graph replay
+        # evaluates it); on CUDA only when asked (conditional nodes need a recent driver, and
+        # whether they pay there is not measured yet: benchmarks/throughput.py --conditional).
+        if conditional_rebuild is None:
+            conditional_rebuild = model.device == "cpu"
+        self.conditional_rebuild = bool(conditional_rebuild)
         self._cache: dict = {}
 
     def validate_dt(self, dt, world: int | None = None):
@@ -111,15 +122,31 @@ class Simulator:
         if runner is None:
             dev = self.model.device
             if self.use_graph:
-                # compile and load every kernel before capturing (no module load inside a graph):
-                # recording the launches does that without running them
-                self._launch_step(state, control, dt, record=True)
+                # Record every launch first: that compiles and loads each kernel before the capture
+                # (no module load inside a graph) without running one.
+                grid, rest = self._stage_launches(state, control, dt, record=True)
                 wp.synchronize_device(dev)
+                check, rebuild = grid[0], grid[1:]
+                flag = state.contacts.rebuild_any
+                conditional = self.conditional_rebuild
+
+                def one_step():
+                    if not conditional:  # (on CUDA: the launches the graph was always captured from)
+                        self._launch_step(state, control, dt)
+                        return
+                    check.launch()
+                    # the rebuild's launches (clear, bin, node lists) only on a rebuild step: on
+                    # the others they would run a thread per cell or node only to return at once
+                    # (8 % of the quick disc's step on the CPU); same kernels, same results
+                    wp.capture_if(flag, on_true=lambda: [cmd.launch() for cmd in rebuild])
+                    for cmd in rest:
+                        cmd.launch()
+
                 graphs = {}
                 for k in (GRAPH_STEPS, 1):  # one graph of GRAPH_STEPS steps amortises the replay call
                     with wp.ScopedCapture(device=dev, force_module_load=False) as cap:
                         for _ in range(k):
-                            self._launch_step(state, control, dt)
+                            one_step()
                     graphs[k] = cap.graph
 
                 def runner(n, graphs=graphs):
@@ -128,11 +155,9 @@ class Simulator:
                     for _ in range(n % GRAPH_STEPS):
                         wp.capture_launch(graphs[1])
             elif dev == "cpu":
-                # On the CPU the broadphase's rebuild flag is host memory, read for free after the
-                # check: the rebuild's launches (clear, bin, node lists), which on the many steps
-                # without a rebuild would run a thread per cell or node only to return at once
-                # (8 % of the quick disc's step), are skipped on those steps. Same kernels, same
-                # results (each returns at once when the flag is down).
+                # Replayed recorded launches (use_graph=False): the broadphase's rebuild flag is host
+                # memory, read for free after the check, so the rebuild's launches are skipped on
+                # the steps without one, as the graph's conditional does.
                 grid, rest = self._stage_launches(state, control, dt, record=True)
                 check, rebuild = grid[0], grid[1:]
                 flag = state.contacts.rebuild_any.numpy()  # (a view of the device array)
