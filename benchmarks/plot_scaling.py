@@ -4,7 +4,8 @@ records of benchmarks/results/throughput.json (throughput.py), with LAMMPS where
     python benchmarks/plot_scaling.py [--out benchmarks/results/throughput_scaling.png]
 
 One line per (device, case, precision, commit): the newest commit that has at least two sizes
-of that device and case, so that a line is one code on one machine. The right panel is the
+of that device and case, so that a line is one code on one machine (a single size measured at
+a later commit is drawn beside it as a point of its own). The right panel is the
 cost per subgrain-step (ns): flat where the cost per step is linear in N.
 """
 
@@ -35,14 +36,17 @@ def series(records: list[dict], newest_per_key: bool = True) -> dict:
     if not newest_per_key:
         return dict(lines)
     best: dict = {}
+    newest = {key: max(dates[key + (n,)] for n in pts) for key, pts in lines.items()}
     for key, pts in lines.items():
         if len(pts) < 2:
             continue
         group = key[:3]
-        newest = max(dates[key + (n,)] for n in pts)
-        if group not in best or newest > best[group][0]:
-            best[group] = (newest, key)
-    return {key: lines[key] for _, key in best.values()}
+        if group not in best or newest[key] > best[group][0]:
+            best[group] = (newest[key], key)
+    keep = {key for _, key in best.values()}
+    # a single size measured after that line (a later commit) is drawn beside it, as a point
+    keep |= {key for key, pts in lines.items() if len(pts) == 1 and key[:3] in best and newest[key] > best[key[:3]][0]}
+    return {key: lines[key] for key in keep}
 
 
 def lammps_series(records: list[dict]) -> dict:
