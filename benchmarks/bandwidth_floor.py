@@ -33,7 +33,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from common import append_records, base_record, stage_scene  # noqa: E402
+from common import base_record, save_records, stage_scene  # noqa: E402
 
 import warp as wp  # noqa: E402
 
@@ -161,9 +161,7 @@ def main(argv=None) -> int:
                   f"as designed) -> floor {fb['state'] / bw * 1e6:.1f} us ({fb['as_designed'] / bw * 1e6:.1f}); step "
                   f"{step * 1e6:.1f} us: {rec['floor_fraction_state']:.1%} of the floor ({rec['floor_fraction_as_designed']:.1%} "
                   f"as designed); {fb['occupied_slots'] / model.n_nodes:.2f} contacts/node", flush=True)
-    if not a.no_save:
-        print("records appended to", append_records("bandwidth_floor", records))
-    return 0
+    return save_records("bandwidth_floor", records, a.no_save)
 
 
 if __name__ == "__main__":

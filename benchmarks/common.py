@@ -30,6 +30,13 @@ def append_records(name: str, records: list[dict]) -> Path:
     return path
 
 
+def save_records(name: str, records: list[dict], no_save: bool = False) -> int:
+    """Append the records to benchmarks/results/<name>.json unless ``no_save``; the exit status 0."""
+    if not no_save:
+        print("records appended to", append_records(name, records))
+    return 0
+
+
 def base_record(benchmark: str, device_desc: str) -> dict:
     # the load average tells whether other jobs shared the machine's cores during the run
     return dict(benchmark=benchmark, device=device_desc, commit=git_commit(),

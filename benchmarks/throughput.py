@@ -21,7 +21,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from common import append_records, base_record, bonded_packing, hexagon_packing  # noqa: E402
+from common import base_record, bonded_packing, hexagon_packing, save_records  # noqa: E402
 
 from gouge_warp.device import device_description, resolve_device  # noqa: E402
 from gouge_warp.laws import ContactLaw  # noqa: E402
@@ -132,9 +132,7 @@ def main(argv=None) -> int:
             records.append(rec)
             print(f"N={n:7d} LAMMPS: {lmp['lammps_body_steps_per_s']:.3e} body-steps/s; "
                   f"ours/LAMMPS = {rec['ratio_vs_lammps']:.2f}", flush=True)
-    if not a.no_save:
-        print("records appended to", append_records("throughput", records))
-    return 0
+    return save_records("throughput", records, a.no_save)
 
 
 if __name__ == "__main__":
