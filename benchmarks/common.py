@@ -64,6 +64,7 @@ def hexagon_packing(builder_cls, n: int, r: float, seed: int = 0, periodic: bool
     height = rows * pitch * np.sqrt(3) / 2 + pitch
     b = builder_cls(periodic_x=(0.0, width) if periodic else None)
     k = 0
+    polygons, velocities = [], []  # (drawn body by body: the random stream of the one-by-one build)
     for j in range(rows):
         for i in range(cols):
             if k == n:
@@ -71,9 +72,10 @@ def hexagon_packing(builder_cls, n: int, r: float, seed: int = 0, periodic: bool
             cx = (i + 0.5 + 0.5 * (j % 2)) * pitch
             cy = (j + 0.5) * pitch * np.sqrt(3) / 2 + 0.5 * pitch
             a = np.pi / 6 + rng.uniform(-1, 1) * np.radians(2) + np.pi / 3 * np.arange(6)
-            v = np.stack([cx + r * np.cos(a), cy + r * np.sin(a)], 1)
-            b.add_body(v, density=density, velocity=tuple(rng.normal(0, 2.0, 2)))
+            polygons.append(np.stack([cx + r * np.cos(a), cy + r * np.sin(a)], 1))
+            velocities.append(rng.normal(0, 2.0, 2))
             k += 1
+    b.add_bodies(np.stack(polygons), density=density, velocity=np.stack(velocities))
     t = 2 * r
     span = width if periodic else width + 2 * t
     x0 = 0.0 if periodic else -t
