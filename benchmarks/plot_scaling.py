@@ -3,9 +3,9 @@ records of benchmarks/results/throughput.json (throughput.py), with LAMMPS where
 
     python benchmarks/plot_scaling.py [--out benchmarks/results/throughput_scaling.png]
 
-One line per (device, case, precision, commit): the newest commit that has at least two sizes
-of that device and case, so that a line is one code on one machine (a single size measured at
-a later commit is drawn beside it as a point of its own). The right panel is the
+One line per device, case and precision: the newest record at each N, labelled with the
+commits they came from (so a line may join two codes; the label says which, and
+benchmarks/RESULTS.md says what changed between them). The right panel is the
 cost per subgrain-step (ns): flat where the cost per step is linear in N.
 """
 
@@ -19,34 +19,23 @@ from pathlib import Path
 RESULTS = Path(__file__).resolve().parent / "results"
 
 
-def series(records: list[dict], newest_per_key: bool = True) -> dict:
-    """{(device, case, precision, commit): {n: subgrain-steps/s}} of the unperiodic records; the
-    newest record wins at each n; per (device, case, precision) only the newest commit with two
-    sizes or more, unless ``newest_per_key`` is False."""
-    lines: dict = defaultdict(dict)
-    dates: dict = defaultdict(str)
+def series(records: list[dict]) -> dict:
+    """{(device, case, precision, commits): {n: subgrain-steps/s}} of the unperiodic records: per
+    device, case and precision the newest record at each n, and the commits those came from."""
+    best: dict = {}
     for r in records:
         if r.get("benchmark") != "throughput" or r.get("periodic"):
             continue
-        key = (r["device"], r.get("case", "hexagons"), r["precision"], r["commit"])
-        n = int(r["n_subgrains"])
-        if n not in lines[key] or r["date"] >= dates[key + (n,)]:
-            lines[key][n] = float(r["subgrain_steps_per_s"])
-            dates[key + (n,)] = r["date"]
-    if not newest_per_key:
-        return dict(lines)
-    best: dict = {}
-    newest = {key: max(dates[key + (n,)] for n in pts) for key, pts in lines.items()}
-    for key, pts in lines.items():
-        if len(pts) < 2:
-            continue
-        group = key[:3]
-        if group not in best or newest[key] > best[group][0]:
-            best[group] = (newest[key], key)
-    keep = {key for _, key in best.values()}
-    # a single size measured after that line (a later commit) is drawn beside it, as a point
-    keep |= {key for key, pts in lines.items() if len(pts) == 1 and key[:3] in best and newest[key] > best[key[:3]][0]}
-    return {key: lines[key] for key in keep}
+        key = (r["device"], r.get("case", "hexagons"), r["precision"], int(r["n_subgrains"]))
+        if key not in best or r["date"] >= best[key]["date"]:
+            best[key] = r
+    lines: dict = defaultdict(dict)
+    commits: dict = defaultdict(list)
+    for (device, case, precision, n), r in sorted(best.items()):
+        lines[(device, case, precision)][n] = float(r["subgrain_steps_per_s"])
+        if r["commit"] not in commits[(device, case, precision)]:
+            commits[(device, case, precision)].append(r["commit"])
+    return {key + (", ".join(commits[key]),): pts for key, pts in lines.items()}
 
 
 def lammps_series(records: list[dict]) -> dict:
@@ -98,7 +87,8 @@ def main(argv=None) -> int:
     ax2.set_ylabel("ns per subgrain-step (flat: cost linear in N)")
     ax2.set_yscale("log")
     ax2.grid(True, which="both", alpha=0.3)
-    fig.suptitle("Throughput (benchmarks/throughput.py; each line one commit on one machine)", fontsize=10)
+    fig.suptitle("Throughput (benchmarks/throughput.py; the newest record at each N, its commits in the legend)",
+                 fontsize=10)
     fig.legend(*ax.get_legend_handles_labels(), fontsize=7, loc="lower center", ncol=2)
     fig.tight_layout(rect=(0, 0.17, 1, 1))
     fig.savefig(a.out, dpi=120)
