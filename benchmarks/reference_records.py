@@ -1,0 +1,121 @@
+"""Speed records of the reference runs (#14's "gouge_reference" and "brazilian_reference"), read
+from their run folders: steps, wall time, steps/s and subgrain-steps/s, device, commit, and
+whether the run finished or how far it got.
+
+    python benchmarks/reference_records.py docs/results/oedometer-reference-gpu \\
+        docs/results/shear-reference-gpu-partial runs/brazilian-reference-1mms-cpu
+
+A finished run's steps and wall time come from its summary.json (all segments added up). A run
+stopped at its wall-time limit has no summary: its segments are read from run.log, each from
+the line that starts it (the scene line, or "resumed from") to its stop line ("stopped at the
+wall-time limit ... at step N", or an error), so its wall time includes building the scene.
+Appends to benchmarks/results/reference_runs.json, one record per folder and reading; the
+records name the folder, so a later reading of the same run (resumed further) is a new record.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import json
+import re
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from common import base_record, save_records  # noqa: E402
+
+BENCHMARK = {"brazilian": "brazilian_reference", "shear": "gouge_reference", "oedometer": "oedometer_reference"}
+STAMP = re.compile(r"^(\d{4}-\d\d-\d\d \d\d:\d\d:\d\d,\d{3}) INFO (.*)$")
+STOP = re.compile(r"stopped at the wall-time limit .* at step (\d+), t = ([0-9.eE+-]+) s")
+FAILED = re.compile(r"^\S*(Error|Exception): .* at step (\d+)")  # the traceback's last line
+RESUMED = re.compile(r"resumed from \S+ at step (\d+)")
+
+
+def _time(stamp: str) -> dt.datetime:
+    return dt.datetime.strptime(stamp, "%Y-%m-%d %H:%M:%S,%f")
+
+
+def segments(log: str) -> list[dict]:
+    """The run's segments from run.log: start, end (the last line logged), first and last step."""
+    out: list[dict] = []
+    for line in log.splitlines():
+        m = STAMP.match(line)
+        f = FAILED.match(line)
+        if f and out and "end_step" not in out[-1]:  # a segment that stopped on an error
+            out[-1]["end_step"], out[-1]["error"] = int(f.group(2)), line[:300]
+            continue
+        if not m:
+            continue
+        when, text = _time(m.group(1)), m.group(2)
+        r = RESUMED.search(text)
+        if text.startswith("scene ") and (not out or "end_step" in out[-1]):
+            out.append(dict(start=when, first_step=0, scene=json.loads(text.split(": ", 1)[1])))
+        elif r:
+            out.append(dict(start=when, first_step=int(r.group(1))))
+        if out:
+            out[-1]["end"] = when
+            s = STOP.search(text)
+            if s and "end_step" not in out[-1]:
+                out[-1]["end_step"], out[-1]["end_time_s"] = int(s.group(1)), float(s.group(2))
+    return out
+
+
+def record(folder: Path) -> dict:
+    cfg = json.loads((folder / "config.json").read_text())
+    scene = cfg.get("scene")
+    log = (folder / "run.log").read_text() if (folder / "run.log").exists() else ""
+    segs = segments(log)
+    info = next((s["scene"] for s in segs if "scene" in s), {})
+    summary = folder / "summary.json"
+    if not info and summary.exists():  # (a folder kept without its run.log)
+        s = json.loads(summary.read_text())
+        info = dict(n_dynamic=s.get("n_subgrains"), n_bonds=s.get("n_bonds"))
+    rec = dict(run_folder=str(folder), scene=scene, preset=cfg.get("preset"), run_commit=cfg.get("code_commit"),
+               run_device=cfg.get("device_description"), n_subgrains=info.get("n_dynamic"),
+               n_bonds=info.get("n_bonds"), segments=len(segs))
+    if summary.exists():
+        s = json.loads(summary.read_text())
+        rec |= dict(finished=True, steps=int(s["steps"]), wall_time_s=float(s["wall_time_s"]),
+                    run_device=s.get("device", rec["run_device"]),
+                    products={k: v for k, v in s.items() if isinstance(v, (int, float, bool)) and k not in
+                              ("steps", "wall_time_s")})
+    else:
+        done = [g for g in segs if "end_step" in g]
+        if not done:
+            raise ValueError(f"{folder}: no summary.json and no segment that stopped at its wall-time limit")
+        # (a segment that stopped on an error has no timestamp at its end: its steps count, its
+        # time is unknown, so the rate is that of the segments that stopped at their limit)
+        timed = [g for g in done if "error" not in g]
+        rec |= dict(finished=False, steps=done[-1]["end_step"], simulated_time_s=done[-1].get("end_time_s"),
+                    wall_time_s=sum((g["end"] - g["start"]).total_seconds() for g in timed),
+                    timed_steps=sum(g["end_step"] - g["first_step"] for g in timed),
+                    wall_time_from="run.log timestamps of the segments stopped at their limit (building included)")
+        if "error" in done[-1]:
+            rec["stopped_on"] = done[-1]["error"]
+    rec["steps_per_s"] = rec.get("timed_steps", rec["steps"]) / rec["wall_time_s"]
+    if rec["n_subgrains"]:
+        rec["subgrain_steps_per_s"] = rec["steps_per_s"] * rec["n_subgrains"]
+    return rec
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("folders", nargs="+", type=Path)
+    ap.add_argument("--no-save", action="store_true")
+    a = ap.parse_args(argv)
+    records = []
+    for folder in a.folders:
+        r = record(folder)
+        records.append(base_record(BENCHMARK.get(r["scene"], f"{r['scene']}_reference"), r["run_device"]) | r)
+        state = "finished" if r["finished"] else f"stopped at step {r['steps']}" + (
+            " on an error" if "stopped_on" in r else f" (t = {r['simulated_time_s']:.3g} s)")
+        print(f"{folder}: {r['scene']}, {r['n_subgrains']} subgrains, {r['run_device']}, {r['run_commit']}: {state}; "
+              f"{r.get('timed_steps', r['steps'])} steps in {r['wall_time_s']:.0f} s over {r['segments']} segment(s): "
+              f"{r['steps_per_s']:.3g} steps/s, {r.get('subgrain_steps_per_s', float('nan')):.3g} subgrain-steps/s")
+    return save_records("reference_runs", records, a.no_save)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
