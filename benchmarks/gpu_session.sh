@@ -15,7 +15,8 @@
 #   CONTINUE=shear NEW=brazilian RUN_TESTS=1 RESTART=1 AGREE=1 TESTS_T=300 REF_WALL=1100
 #   MAIN_END=560 ... continue       (carry .gpu/b; the shear ~12 min of an idle GPU, the Brazilian
 #   reference ~11-14 min), then ... resume (the same warm machine; SWEEPS=brazilian_loading_rate_reference
-#   if time is left), and last TP_N="1000 16000 64000 250000" TP_T=200 TP_COND=1 COHORT_N=20 ... bench, then
+#   if time is left), and last TP_N="1000 16000 64000 250000" TP_T=150 TP_COND=1 TP_GRAPH=64 COHORT_N=20
+#   ... bench, then
 #   ... bonded (the 1e6 bonded packing and the bandwidth floor, ~6-9 min)
 #   (throughput and the cohort want the GPU to themselves: after the runs have stopped).
 # Costs measured on an H100
@@ -219,6 +220,12 @@ case "${1:-main}" in
         timeout ${TP_T:-60} python3 benchmarks/throughput.py --device $DEV --n $TP_N --periodic no --steps 1000 \
           --precision float64 --conditional on --no-save > "$LOGS/throughput_cond.log" 2>&1
         echo "throughput (conditional) rc=$? at $(elapsed) s"; grep "N=" "$LOGS/throughput_cond.log"
+      fi
+      # TP_GRAPH=64: the same with 64 steps per captured graph (16 by default)
+      if [ -n "${TP_GRAPH:-}" ]; then
+        timeout ${TP_T:-60} python3 benchmarks/throughput.py --device $DEV --n $TP_N --periodic no --steps 1000 \
+          --precision float64 --graph-steps $TP_GRAPH --no-save > "$LOGS/throughput_graph.log" 2>&1
+        echo "throughput (graph of $TP_GRAPH) rc=$? at $(elapsed) s"; grep "N=" "$LOGS/throughput_graph.log"
       fi
       # COHORT_N=20: a batched Brazilian cohort against one by one (benchmarks/cohort.py)
       if [ -n "${COHORT_N:-}" ]; then

@@ -34,7 +34,7 @@ BONDED_LAW = dict(k_n=5.6e15, k_t=5.6e15, mu_p=0.5, gamma=0.3, k_bond=5.6e15, t_
 
 
 def measure(n: int, steps: int, device: str, precision: str, periodic: bool, warmup: int = 1000,
-            builder=None, case: str = "hexagons", conditional: bool | None = None) -> dict:
+            builder=None, case: str = "hexagons", conditional: bool | None = None, graph_steps: int = 16) -> dict:
     t_build = time.perf_counter()
     if builder is None:  # the packing is built once per (n, periodic) by main(): it is slow in Python
         builder = build_case(case, n, periodic)
@@ -44,7 +44,7 @@ def measure(n: int, steps: int, device: str, precision: str, periodic: bool, war
         law = ContactLaw(k_n=1e15, k_t=1e15, mu_p=0.5, gamma=0.3)
     model = builder.finalize(law, device=device, precision=precision)
     t_build = time.perf_counter() - t_build
-    sim = Simulator(model, dt_safety=0.5, check_interval=500, conditional_rebuild=conditional)
+    sim = Simulator(model, dt_safety=0.5, check_interval=500, conditional_rebuild=conditional, graph_steps=graph_steps)
     state, control = model.state(), model.control()
     sim.run(state, control, warmup)  # compiles, and presses the packing into contact
     import warp as wp
@@ -58,7 +58,7 @@ def measure(n: int, steps: int, device: str, precision: str, periodic: bool, war
     rec = dict(case=case, n_subgrains=n, steps=steps, wall_time_s=wall, subgrain_steps_per_s=n * steps / wall,
                precision=precision, periodic=periodic, contacts_per_body=contacts / n,
                grid_rebuilds=sim.rebuilds(state), dt_s=sim.dt, finalize_s=t_build,
-               conditional_rebuild=sim.conditional_rebuild)
+               conditional_rebuild=sim.conditional_rebuild, graph_steps=sim.graph_steps)
     if case == "bonded":
         # the load: the top wall's stress (its last step's force over the slab's width) and
         # the bonds still intact, so a record shows that the packing was loaded, not broken up
@@ -85,6 +85,7 @@ def main(argv=None) -> int:
     p.add_argument("--conditional", choices=["auto", "on", "off"], default="auto",
                    help="the rebuild's launches in a conditional graph node (auto: on the CPU only; on CUDA "
                         "conditional nodes need a recent driver)")
+    p.add_argument("--graph-steps", type=int, default=16, help="steps per captured graph (#14: do more pay?)")
     p.add_argument("--steps", type=int, default=2000)
     p.add_argument("--precision", nargs="+", default=["float64", "float32"], choices=["float64", "float32"])
     p.add_argument("--periodic", choices=["no", "yes", "both"], default="both")
@@ -108,7 +109,7 @@ def main(argv=None) -> int:
             for prec in a.precision:
                 cond = {"auto": None, "on": True, "off": False}[a.conditional]
                 r = base_record("throughput", desc) | measure(n, a.steps, device, prec, per, builder=builder,
-                                                              case=a.case, conditional=cond)
+                                                              case=a.case, conditional=cond, graph_steps=a.graph_steps)
                 r["build_s"] = t_build
                 records.append(r)
                 load = (f", top wall {r['top_wall_stress_pa'] / 1e6:.1f} MPa, {r['bonds_intact_fraction']:.4f} of bonds "

@@ -30,15 +30,17 @@ class Simulator:
     None: each world's dt_safety times its own critical step), and ``self.dt`` that tuple.
     dt_safety: fraction of the critical step estimate, in (0, 1]; larger values are refused.
     check_interval: steps between host reads of the status word (overflows, blow-ups).
-    use_graph: capture GRAPH_STEPS steps in a graph and replay it (a CUDA graph, or on the CPU
+    use_graph: capture ``graph_steps`` steps in a graph and replay it (a CUDA graph, or on the CPU
         Warp's captured launch list, replayed in C++: 0.7 us a launch instead of 10 us from
         Python); False replays recorded launches from Python.
     conditional_rebuild: the rebuild's launches in a conditional graph node, run only on a
         rebuild step (None: on the CPU, not on CUDA).
+    graph_steps: steps per captured graph (default GRAPH_STEPS = 16); n steps replay n //
+        graph_steps large graphs and the rest one-step graphs.
     """
 
     def __init__(self, model, dt: float | None = None, dt_safety: float = 0.7, check_interval: int = 200,
-                 use_graph: bool = True, conditional_rebuild: bool | None = None):
+                 use_graph: bool = True, conditional_rebuild: bool | None = None, graph_steps: int = GRAPH_STEPS):
         if not (isinstance(dt_safety, (int, float)) and math.isfinite(dt_safety) and 0 < dt_safety <= 1.0):
             raise ValueError(f"dt_safety must be in (0, 1] (fraction of the critical time step), got {dt_safety!r}")
         if not (isinstance(check_interval, (int, np.integer)) and check_interval >= 1):
@@ -59,6 +61,9 @@ class Simulator:
             self.dt = self.validate_dt(dt)
         self.check_interval = int(check_interval)
         self.use_graph = bool(use_graph)
+        if not (isinstance(graph_steps, (int, np.integer)) and 1 <= graph_steps <= 4096):
+            raise ValueError(f"graph_steps must be an integer in [1, 4096] (steps per captured graph), got {graph_steps!r}")
+        self.graph_steps = int(graph_steps)
         # A conditional graph node for the rebuild's launches: on the CPU (Warp's own graph replay
         # evaluates it); on CUDA only when asked (conditional nodes need a recent driver, and
         # whether they pay there is not measured yet: benchmarks/throughput.py --conditional).
@@ -143,16 +148,17 @@ class Simulator:
                         cmd.launch()
 
                 graphs = {}
-                for k in (GRAPH_STEPS, 1):  # one graph of GRAPH_STEPS steps amortises the replay call
+                big = self.graph_steps
+                for k in sorted({big, 1}, reverse=True):  # one graph of many steps amortises the replay call
                     with wp.ScopedCapture(device=dev, force_module_load=False) as cap:
                         for _ in range(k):
                             one_step()
                     graphs[k] = cap.graph
 
                 def runner(n, graphs=graphs):
-                    for _ in range(n // GRAPH_STEPS):
-                        wp.capture_launch(graphs[GRAPH_STEPS])
-                    for _ in range(n % GRAPH_STEPS):
+                    for _ in range(n // big):
+                        wp.capture_launch(graphs[big])
+                    for _ in range(n % big):
                         wp.capture_launch(graphs[1])
             elif dev == "cpu":
                 # Replayed recorded launches (use_graph=False): the broadphase's rebuild flag is host

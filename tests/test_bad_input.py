@@ -223,6 +223,8 @@ CASES = [
     case("cell capacity past the int32 grid", lambda: huge_grid(128), ValueError,
          r"ContactOptions.cell_capacity = 128: 20250000 grid cells of 128 segments are more than 2\^31 - 1 items; "
          r"at most 106 here"),
+    case("zero steps per graph", lambda: simulator(graph_steps=0), ValueError,
+         r"graph_steps must be an integer in \[1, 4096\] \(steps per captured graph\), got 0"),
     case("inverted domain", lambda: ModelBuilder().set_domain(1.0, 0.0, 0.0, 1.0), ValueError,
          r"domain must have x1 > x0 and y1 > y0"),
     case("zero period", lambda: ModelBuilder(periodic_x=(0.0, 0.0)), ValueError,

@@ -13,6 +13,7 @@ from gouge_warp.simulator import Simulator
 
 WAYS = {"graph, conditional rebuild": dict(use_graph=True, conditional_rebuild=True),
         "graph, every launch": dict(use_graph=True, conditional_rebuild=False),
+        "graphs of 5 steps": dict(use_graph=True, graph_steps=5),
         "recorded launches": dict(use_graph=False)}
 
 
@@ -34,7 +35,7 @@ def test_graph_and_recorded_launches_end_alike(device):
     assert int(state.status.numpy()[StatusEntry.REBUILDS]) > 10
     assert (~state.bond_intact.numpy()[: model.n_bonds].astype(bool)).mean() > 0.5
     ref = _final(model, state)
-    for name in ("graph, every launch", "recorded launches"):
+    for name in ("graph, every launch", "graphs of 5 steps", "recorded launches"):
         _same(device, ref, _final(runs[name][0], runs[name][2]))
 
 
