@@ -27,7 +27,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import base_record, save_records  # noqa: E402
 
 BENCHMARK = {"brazilian": "brazilian_reference", "shear": "gouge_reference", "oedometer": "oedometer_reference"}
-STAMP = re.compile(r"^(\d{4}-\d\d-\d\d \d\d:\d\d:\d\d,\d{3}) INFO (.*)$")
+STAMP = re.compile(r"^(\d{4}-\d\d-\d\d \d\d:\d\d:\d\d,\d{3}) (?:INFO|WARNING|ERROR) (.*)$")
+RUN_FAILED = re.compile(r"run failed at step (\d+)")
 STOP = re.compile(r"stopped at the wall-time limit .* at step (\d+), t = ([0-9.eE+-]+) s")
 FAILED = re.compile(r"^\S*(Error|Exception): .* at step (\d+)")  # the traceback's last line
 RESUMED = re.compile(r"resumed from \S+ at step (\d+)")
@@ -57,6 +58,9 @@ def segments(log: str) -> list[dict]:
         if out:
             out[-1]["end"] = when
             s = STOP.search(text)
+            fail = RUN_FAILED.search(text)
+            if fail and "end_step" not in out[-1]:  # (the Runner's own line: timed, unlike the traceback)
+                out[-1]["end_step"], out[-1]["failed_line"] = int(fail.group(1)), text[:300]
             if s and "end_step" not in out[-1]:
                 out[-1]["end_step"], out[-1]["end_time_s"] = int(s.group(1)), float(s.group(2))
     return out
@@ -87,7 +91,12 @@ def record(folder: Path) -> dict:
             raise ValueError(f"{folder}: no summary.json and no segment that stopped at its wall-time limit")
         # (a segment that stopped on an error has no timestamp at its end: its steps count, its
         # time is unknown, so the rate is that of the segments that stopped at their limit)
-        timed = [g for g in done if "error" not in g]
+        for g in done:  # the exception's message, from the traceback after the failed line
+            if "failed_line" in g and "error" not in g:
+                tail = [ln for ln in log.splitlines() if re.match(r"^\S*(Error|Exception): ", ln)]
+                g["error"] = (tail[-1] if tail else g["failed_line"])[:300]
+                g["timed_failure"] = True
+        timed = [g for g in done if "error" not in g or g.get("timed_failure")]
         rec |= dict(finished=False, steps=done[-1]["end_step"], simulated_time_s=done[-1].get("end_time_s"),
                     wall_time_s=sum((g["end"] - g["start"]).total_seconds() for g in timed),
                     timed_steps=sum(g["end_step"] - g["first_step"] for g in timed),

@@ -6,8 +6,8 @@ the check that a slower rate follows the same curve (docs/brazilian.md, "Loading
 Each folder's series.csv (its sigma_eq against the loaded diameter's strain, and against the
 platen strain dashed) and its config.json (the rate, V1) give one curve; a run still going, or
 stopped at its wall-time limit, gives the part it has. Prints, per run, sigma_eq at a few
-strains, read off its own series by linear interpolation, so the numbers can be compared
-without the figure.
+strains of its rising branch (up to its peak), read off its own series by linear
+interpolation, and its peak, so the numbers can be compared without the figure.
 """
 
 from __future__ import annotations
@@ -51,9 +51,13 @@ def main(argv=None) -> int:
         line, = ax.plot(r["diameter"] * 1e3, r["sigma"] / 1e6, label=f"V1 = {r['v1']:g} m/s ({r['name']}{state})",
                         lw=2.5 if not r["finished"] else 1.2, zorder=3 if not r["finished"] else 2)
         ax.plot(r["platen"] * 1e3, r["sigma"] / 1e6, ls="--", lw=0.8, color=line.get_color())
-        reached = [np.interp(e, r["diameter"], r["sigma"]) / 1e6 if e <= r["diameter"].max() else float("nan")
-                   for e in STRAINS]
-        print(f"  V1 = {r['v1']:g} m/s{state}: " + " ".join(f"{s:7.1f}" for s in reached))
+        # the rising branch only, up to the peak: past it a disc that fails at once jumps in
+        # strain, and interpolating across that jump would make up a stress
+        k = int(np.argmax(r["sigma"]))
+        rise_d, rise_s = r["diameter"][: k + 1], r["sigma"][: k + 1]
+        reached = [np.interp(e, rise_d, rise_s) / 1e6 if e <= rise_d.max() else float("nan") for e in STRAINS]
+        print(f"  V1 = {r['v1']:g} m/s{state}: " + " ".join(f"{s:7.1f}" for s in reached)
+              + f"; peak {rise_s[-1] / 1e6:.1f} MPa at diameter strain {rise_d[-1]:.3e}")
     ax.set_xlim(0, a.xmax * 1e3)
     ax.set_xlabel("strain (1e-3): loaded diameter (solid), platen gap (dashed)")
     ax.set_ylabel("sigma_eq (MPa)")
