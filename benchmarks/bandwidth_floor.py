@@ -109,19 +109,6 @@ def stream_bandwidth(device: str, mib: int, repeats: int) -> float:
     return 2 * n * 8 / best
 
 
-def build(case: str, n: int, device: str):
-    from gouge_warp.laws import ContactLaw
-    from gouge_warp.simulator import Simulator
-
-    if case == "bonded":
-        from throughput import BONDED_LAW, build_case
-
-        model = build_case("bonded", n, False).finalize(ContactLaw(**BONDED_LAW), device=device)
-        sim = Simulator(model, dt_safety=0.5, check_interval=500)
-        return model, sim, model.state(), model.control()
-    return stage_scene(case, n, None, device)
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--device", default="cpu")
@@ -142,7 +129,7 @@ def main(argv=None) -> int:
     records = []
     for case in a.case:
         for n in a.n if case != "brazilian" else [None]:
-            model, sim, state, control = build(case, n, device)
+            model, sim, state, control = stage_scene(case, n, None, device)
             sim.run(state, control, a.warmup)
             wp.synchronize_device(device)
             t0 = time.perf_counter()

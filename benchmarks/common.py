@@ -93,13 +93,19 @@ def hexagon_packing(builder_cls, n: int, r: float, seed: int = 0, periodic: bool
 def stage_scene(scene: str, n: int = 1000, preset: str | None = None, device: str = "cpu",
                 cell_capacity: int | None = None):
     """The case that the stage benchmarks replay: "packing", throughput.py's hexagons (n bodies,
-    unbonded, pressed by a wall), or "brazilian", the disc as its scene builds it (bonded; the
-    platens not yet loading it). ``cell_capacity``: the packing's grid cell capacity (None: the
+    unbonded, pressed by a wall), "bonded", its loaded bonded packing (n bodies), or
+    "brazilian", the disc as its scene builds it (bonded; the platens not yet loading it). ``cell_capacity``: the packing's grid cell capacity (None: the
     default). Returns (model, sim, state, control), not yet stepped."""
     from gouge_warp.laws import ContactLaw
     from gouge_warp.model import ContactOptions, ModelBuilder
     from gouge_warp.simulator import Simulator
 
+    if scene == "bonded":  # throughput.py's loaded bonded packing (n bodies)
+        from throughput import BONDED_LAW, R
+
+        model = bonded_packing(ModelBuilder, n, R, seed=1)[0].finalize(ContactLaw(**BONDED_LAW), device=device)
+        sim = Simulator(model, dt_safety=0.5, check_interval=500)
+        return model, sim, model.state(), model.control()
     if scene == "packing":
         from throughput import R
 
