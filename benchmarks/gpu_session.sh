@@ -65,6 +65,12 @@ install_tree() {  # the package-dir mapping of pyproject.toml, by copying (no pi
     && ln -s /tmp/pkg/gouge_warp /tmp/tree/gouge_warp && cd /tmp/tree
 }
 
+throughput_run() {  # LOGNAME "EXTRA ARGS": the hexagon throughput at TP_N, not saved (the log is)
+  timeout ${TP_T:-60} python3 benchmarks/throughput.py --device $DEV --n $TP_N --periodic no --steps 1000 \
+    --precision float64 $2 --no-save > "$LOGS/$1.log" 2>&1
+  echo "$1 ${2:+($2) }rc=$? at $(elapsed) s"; grep "N=" "$LOGS/$1.log"
+}
+
 progress() {
   for r in "$RUNS"/*/ "$RUNS"/*/case_*/; do
     [ -f "$r/series.csv" ] || continue
@@ -212,21 +218,11 @@ case "${1:-main}" in
       echo "tests rc=$? at $(elapsed) s"; tail -n 12 "$LOGS/tests.log"
     fi
     if [ "$1" = check ] || [ "$1" = bench ]; then
-      timeout ${TP_T:-60} python3 benchmarks/throughput.py --device $DEV --n $TP_N --periodic no --steps 1000 \
-        --precision float64 --no-save > "$LOGS/throughput.log" 2>&1
-      echo "throughput rc=$? at $(elapsed) s"; grep "N=" "$LOGS/throughput.log"
+      throughput_run throughput ""
       # TP_COND=1: the same with the rebuild's launches in a conditional graph node (#14: do they pay?)
-      if [ -n "${TP_COND:-}" ]; then
-        timeout ${TP_T:-60} python3 benchmarks/throughput.py --device $DEV --n $TP_N --periodic no --steps 1000 \
-          --precision float64 --conditional on --no-save > "$LOGS/throughput_cond.log" 2>&1
-        echo "throughput (conditional) rc=$? at $(elapsed) s"; grep "N=" "$LOGS/throughput_cond.log"
-      fi
+      [ -n "${TP_COND:-}" ] && throughput_run throughput_cond "--conditional on"
       # TP_GRAPH=64: the same with 64 steps per captured graph (16 by default)
-      if [ -n "${TP_GRAPH:-}" ]; then
-        timeout ${TP_T:-60} python3 benchmarks/throughput.py --device $DEV --n $TP_N --periodic no --steps 1000 \
-          --precision float64 --graph-steps $TP_GRAPH --no-save > "$LOGS/throughput_graph.log" 2>&1
-        echo "throughput (graph of $TP_GRAPH) rc=$? at $(elapsed) s"; grep "N=" "$LOGS/throughput_graph.log"
-      fi
+      [ -n "${TP_GRAPH:-}" ] && throughput_run throughput_graph "--graph-steps $TP_GRAPH"
       # COHORT_N=20: a batched Brazilian cohort against one by one (benchmarks/cohort.py)
       if [ -n "${COHORT_N:-}" ]; then
         timeout ${COHORT_T:-150} python3 benchmarks/cohort.py --scene brazilian --preset tiny --n-worlds $COHORT_N \
