@@ -31,8 +31,8 @@ class Simulator:
     dt_safety: fraction of the critical step estimate, in (0, 1]; larger values are refused.
     check_interval: steps between host reads of the status word (overflows, blow-ups).
     use_graph: capture ``graph_steps`` steps in a graph and replay it (a CUDA graph, or on the CPU
-        Warp's captured launch list, replayed in C++: 0.7 us a launch instead of 10 us from
-        Python); False replays recorded launches from Python.
+        Warp's captured launch list, replayed in C++: 0.3-0.7 us a launch instead of 5-10 us
+        from Python, benchmarks/launch_cost.py); False replays recorded launches from Python.
     conditional_rebuild: the rebuild's launches in a conditional graph node, run only on a
         rebuild step (None: on the CPU, not on CUDA).
     graph_steps: steps per captured graph (default GRAPH_STEPS = 16); n steps replay n //
