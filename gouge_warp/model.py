@@ -551,11 +551,12 @@ class Model:
         wall_spacing = opt.wall_node_spacing or m.median_segment
         # a body with evenly spaced nodes or open edges is subdivided alone; the others (nodes at
         # the vertices) a vertex count at a time, by _subdivide's arithmetic
-        alone = [k for k, s in enumerate(b.bodies) if (wall_spacing if s.kinematic else opt.node_spacing) or s.open_edges]
+        spacing = [wall_spacing if s.kinematic else opt.node_spacing for s in b.bodies]
+        alone = [k for k, s in enumerate(b.bodies) if spacing[k] or s.open_edges]
         own = {}
         for k in alone:
             s = b.bodies[k]
-            pts, edge_of = _subdivide(s.vertices - q0[k, :2], wall_spacing if s.kinematic else opt.node_spacing)
+            pts, edge_of = _subdivide(s.vertices - q0[k, :2], spacing[k])
             own[k] = (pts, np.array([0 if e in s.open_edges else 1 for e in edge_of], dtype=np.int32))
         n_body_nodes = n_vertices.copy()
         for k, (pts, _) in own.items():
