@@ -867,6 +867,18 @@ class Model:
             out.append(np.stack([q[k, 0] + c * loc[:, 0] - s * loc[:, 1], q[k, 1] + s * loc[:, 0] + c * loc[:, 1]], 1))
         return out
 
+    def bodies_outside_grid(self, q: np.ndarray) -> np.ndarray:
+        """Dynamic bodies whose centre (poses q, (n_bodies, 3), m) lies outside the broadphase
+        grid's extent (along x only where the domain is not periodic). Such bodies still collide
+        correctly, but they crowd the edge cells they are clamped to: the usual cause of a cell
+        overflow late in a run (fragments flying off)."""
+        x0, y0 = self.grid_origin
+        x, y = q[:, 0], q[:, 1]
+        out = (y < y0) | (y > y0 + self.ny * self.cell_size)
+        if not self.periodic:
+            out |= (x < x0) | (x > x0 + self.nx * self.cell_size)
+        return np.flatnonzero(out & (self.body_kinematic_np == 0))
+
     def state(self):
         """A fresh State at the builder's initial poses and velocities (clones; no kernel runs)."""
         return State(self)

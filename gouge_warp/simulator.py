@@ -243,9 +243,30 @@ class Simulator:
             raise BufferOverflowError(
                 f"broadphase grid cell capacity overflowed: a cell needed {int(st[StatusEntry.NEEDED_CELL])} segments, "
                 f"ContactOptions.cell_capacity = {m.cell_capacity}; raise it to at least "
-                f"{int(st[StatusEntry.NEEDED_CELL])}")
+                f"{int(st[StatusEntry.NEEDED_CELL])}{self._outside_grid_hint(state)}")
         if flags & Status.EVENT_OVERFLOW:
             raise BufferOverflowError(f"the bond breakage event log (capacity {m.n_bonds}) overflowed")
+
+    def _outside_grid_hint(self, state) -> str:
+        """The overflow message's second half where bodies have left the grid (their cells at its
+        edge fill up): how many, and where, so the fix is the domain, not the capacity."""
+        q = state.body_q.numpy()
+        m = self.model
+        worlds = m.members if getattr(m, "n_worlds", 1) > 1 else [m]
+        parts = []
+        for w, mw in enumerate(worlds):
+            b0 = int(m.starts.body[w]) if len(worlds) > 1 else 0
+            out = mw.bodies_outside_grid(q[b0:b0 + mw.n_bodies])
+            if len(out):
+                where = f"world {w}: " if len(worlds) > 1 else ""
+                x0, y0 = mw.grid_origin
+                parts.append(f"{where}{len(out)} bodies (first: {mw.body_names[out[0]]}) lie outside the grid's extent "
+                             f"x [{x0:.4g}, {x0 + mw.nx * mw.cell_size:.4g}] m, y [{y0:.4g}, "
+                             f"{y0 + mw.ny * mw.cell_size:.4g}] m")
+        if not parts:
+            return ""
+        return ("; but " + "; ".join(parts) + ": they crowd the edge cells, so a larger domain "
+                "(ModelBuilder.set_domain) or an earlier end of the run is the fix, not a larger capacity")
 
     # -- diagnostics --------------------------------------------------------------------------
     def rebuilds(self, state) -> int:

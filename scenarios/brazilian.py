@@ -9,7 +9,11 @@ Young modulus comes from it, the platen one is reported beside it), damage, and
 the number of broken bonds. Failure is the first stress drop of more than
 ``failure_drop`` (a fraction) below the running peak: the diametral strength is that peak and the
 first-failure strain its strain. Loading goes on for ``post_failure_strain`` times the failure
-strain (for the pictures of the broken disc), or stops at ``max_strain``.
+strain (for the pictures of the broken disc), or stops at ``max_strain``, or, once the disc has
+come apart, when the stress has stayed below ``unloaded_fraction`` of the peak for
+``unloaded_strain`` of axial strain: nothing is left between the platens to load (at slow
+loading a brittle disc can fly apart, and its fragments would only leave the grid's domain).
+The summary's ``end_reason`` says which of the three ended the run.
 """
 
 from __future__ import annotations
@@ -38,6 +42,9 @@ class BrazilianScene(Scene):
         Param("failure_drop", 0.3, "-", 0, 1, "failure: the stress falls by this fraction below its running peak"),
         Param("post_failure_strain", 0.5, "-", 0, 10, "keep loading after failure for this fraction of the failure strain",
               low_open=False),
+        Param("unloaded_fraction", 0.01, "-", 0, 1,
+              "after failure, stop once sigma_eq stays below this fraction of the peak (0: never)", low_open=False),
+        Param("unloaded_strain", 2e-4, "-", 0, 0.5, "... for this much axial strain"),
         Param("record_strain", 2e-5, "-", 0, 0.01, "axial strain between records"),
         Param("poisson_ratio", 0.25, "-", -1, 0.5, "Poisson ratio assumed by the Hondros back-analysis"),
         Param("loaded_half_angle", None, "rad", 0, 1.5, "loaded arc half-angle for Hondros (None: measured)",
@@ -54,7 +61,7 @@ class BrazilianScene(Scene):
     # can carry the whole platen force, with overlaps near 30 % of a subgrain.
     overlap_fraction = 0.4
     persist = ("gap0", "pole_top", "pole_bottom", "diameter0", "peak", "peak_strain", "first_break_strain", "failed",
-               "failure_record", "widths", "strain", "sigma", "snap_before")
+               "failure_record", "widths", "strain", "sigma", "snap_before", "unloaded_from")
     observables = (
         Observable("time", "s", lambda s: s.steps * s.sim.dt),
         Observable("axial_strain", "-", lambda s: s.strain),
@@ -147,6 +154,7 @@ class BrazilianScene(Scene):
         self.widths: list[tuple[float, float]] = []
         self.failed = False
         self.failure_record = None
+        self.unloaded_from = None  # axial strain where the stress last fell below unloaded_fraction
 
     def _mark_failure(self) -> None:
         # the modulus and the loaded half-angle come from the records before this one
@@ -192,6 +200,15 @@ class BrazilianScene(Scene):
             self.snap_before = self.state.body_q.numpy().copy(), self.damage.subgrain(self.state)
         self.lateral_stress = -float(f[self.lateral[0], 0]) / self.D if self.lateral else float("nan")
         self.widths.append((self.sigma, self._contact_width()))
+        self._track_unloaded()
+
+    def _track_unloaded(self) -> None:
+        """The strain where the current stretch of a near-zero stress after failure began (None
+        outside one): any record back above unloaded_fraction of the peak starts it anew."""
+        if not (self.failed and self.sigma < self.config["unloaded_fraction"] * self.peak):
+            self.unloaded_from = None
+        elif self.unloaded_from is None:
+            self.unloaded_from = self.strain
 
     def _contact_width(self) -> float:
         """Width (m) of the top platen's contact patch: the spread of the nodes touching it."""
@@ -218,9 +235,18 @@ class BrazilianScene(Scene):
         return math.asin(min(0.99, 0.5 * w / (0.5 * self.D)))
 
     def done(self) -> bool:
+        return self.end_reason() is not None
+
+    def end_reason(self) -> str | None:
+        """Why the run ends now ("post_failure_strain", "unloaded", "max_strain"), None while it goes on."""
         c = self.config
-        after = self.failed and self.strain >= self.peak_strain * (1.0 + c["post_failure_strain"])
-        return after or self.strain >= c["max_strain"]
+        if self.failed and self.strain >= self.peak_strain * (1.0 + c["post_failure_strain"]):
+            return "post_failure_strain"
+        if self.unloaded_from is not None and self.strain - self.unloaded_from >= c["unloaded_strain"]:
+            return "unloaded"
+        if self.strain >= c["max_strain"]:
+            return "max_strain"
+        return None
 
     def progress_fraction(self) -> float:
         return min(1.0, self.strain / self.config["max_strain"])
@@ -253,7 +279,7 @@ class BrazilianScene(Scene):
             n_subgrains=self.model.n_dynamic, n_bonds=self.model.n_bonds,
             n_bond_pairs=self.model.n_bond_pairs, d_over_D=self.config["subgrain_size"] / self.D,
             size_ratio=self.D / self.config["subgrain_size"], dt_s=self.sim.dt,
-            platen_velocity=self.config["platen_velocity"],
+            platen_velocity=self.config["platen_velocity"], end_reason=self.end_reason(),
         )
 
     def plots(self, run_dir: Path, series: SeriesWriter) -> None:

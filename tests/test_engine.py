@@ -149,8 +149,24 @@ def test_slot_overflow_raises(device):
 def test_cell_overflow_raises(device):
     b = random_packing(5, A, seed=0, jitter=0.0, speed=0.0)
     opts = ContactOptions(cell_capacity=4)
-    with pytest.raises(BufferOverflowError, match="cell_capacity"):
+    with pytest.raises(BufferOverflowError, match="cell_capacity") as err:
         model, sim, state, control = make(b, device, options=opts)
+        sim.run(state, control, 5)
+    assert "outside the grid" not in str(err.value)  # every body is inside: the capacity is the fix
+
+
+def test_cell_overflow_names_the_bodies_that_left_the_grid(device):
+    """Bodies outside the grid's domain are clamped into its edge cells: the overflow they cause
+    names them and the domain, not only the capacity (the only hint above, when none left)."""
+    b = random_packing(5, A, seed=0, jitter=0.0, speed=0.0)
+    b.set_domain(0.0, 0.0, 4 * A, 4 * A)  # the lattice spans 11 A: most centres lie outside
+    model, sim, state, control = make(b, device, options=ContactOptions(cell_capacity=16))
+    outside = model.bodies_outside_grid(state.body_q.numpy())
+    q = state.body_q.numpy()
+    edge = model.nx * model.cell_size
+    assert np.array_equal(outside, np.flatnonzero((q[:, 0] > edge) | (q[:, 1] > edge)))
+    with pytest.raises(BufferOverflowError, match=rf"{len(outside)} bodies \(first: body {outside[0]}\) lie outside "
+                       r"the grid's extent x \[0, 8e-05\] m, y \[0, 8e-05\] m.*larger domain"):
         sim.run(state, control, 5)
 
 

@@ -36,6 +36,44 @@ def test_brazilian_products(tmp_path):
     assert summary["young_modulus_pa"] > summary["young_modulus_platen_pa"]
 
 
+def test_brazilian_ends_once_nothing_carries_load(tmp_path):
+    """After failure, a stress that stays below unloaded_fraction of the peak for unloaded_strain
+    ends the run (end_reason "unloaded"), well before post_failure_strain would; with the rule
+    off the same run goes on to post_failure_strain. (unloaded_fraction = 1 makes any
+    post-failure record count, so the micro disc, which never flies apart, exercises it.)"""
+    kw = dict(max_strain=0.05, snapshot_every=0, vtk=False)
+    base = run_scene(micro(**kw, unloaded_fraction=0.0), tmp_path / "off", progress=False)
+    assert base["failed"] and base["end_reason"] == "post_failure_strain"
+    window, record = 3e-4, MICRO["record_strain"]
+    s = run_scene(micro(**kw, unloaded_fraction=1.0, unloaded_strain=window), tmp_path / "on", progress=False)
+    assert s["end_reason"] == "unloaded" and s["failed"]
+    assert s["diametral_strength_pa"] == base["diametral_strength_pa"]  # the same run up to there
+    data = np.genfromtxt(tmp_path / "on" / "series.csv", delimiter=",", names=True)
+    past = data["axial_strain"] > s["first_failure_strain"]
+    after = data["axial_strain"][past & (data["sigma_eq"] < (1 - 0.3) * s["diametral_strength_pa"])]
+    # the stretch starts at the first record after the failure one and lasts window (+ a record)
+    assert window <= data["axial_strain"][-1] - after[0] <= window + 2.5 * record
+    assert s["steps"] < base["steps"]
+
+
+def test_unloaded_stretch_starts_anew_when_the_stress_comes_back():
+    scene = micro(unloaded_fraction=0.05, unloaded_strain=1e-3, max_strain=0.05, post_failure_strain=10)
+    scene.failed, scene.peak, scene.peak_strain, scene.unloaded_from = True, 100.0, 0.01, None
+    for strain, sigma, begun in [(0.011, 50.0, None), (0.012, 1.0, 0.012), (0.0125, 4.9, 0.012),
+                                 (0.013, 6.0, None), (0.014, 0.0, 0.014)]:
+        scene.strain, scene.sigma = strain, sigma
+        scene._track_unloaded()
+        assert scene.unloaded_from == begun
+    scene.strain = 0.0149
+    assert scene.end_reason() is None
+    scene.strain = 0.0151
+    assert scene.end_reason() == "unloaded"
+    scene.failed, scene.unloaded_from, scene.strain = False, None, 0.01  # before failure: never
+    scene.sigma = 0.0
+    scene._track_unloaded()
+    assert scene.unloaded_from is None and scene.end_reason() is None
+
+
 def test_resume_continues_identically(tmp_path, monkeypatch):
     """A run interrupted after a checkpoint and resumed gives the same series as an
     uninterrupted run (CPU: bit for bit)."""
