@@ -335,6 +335,27 @@ class ModelBuilder:
                                  f"1e-6 of the extent, {extent:.3g} m): another sample, not round-off")
             self.bodies[k] = replace(s, vertices=v.copy())
 
+    def use_contour_nodes(self, node_local: np.ndarray, start: np.ndarray, q0: np.ndarray) -> int:
+        """Replace each body's polygon by the contour nodes (body frame, poses q0) of a model built
+        before, where that body's nodes are its polygon's vertices (as many nodes as vertices: no
+        subdivided contour); returns how many bodies were replaced. For a checkpoint that predates
+        stored polygons, its model's tables recovered from the run file (the caller verifies them
+        by hash, and the rebuilt model against them, so no closeness test is made here)."""
+        node_local, q0 = np.asarray(node_local, np.float64).reshape(-1, 2), np.asarray(q0, np.float64).reshape(-1, 3)
+        start = np.asarray(start, np.int64)
+        if len(start) != len(self.bodies) + 1:
+            raise ValueError(f"the stored contours have {len(start) - 1} bodies, this sample {len(self.bodies)}")
+        replaced = 0
+        for k, s in enumerate(self.bodies):
+            loc = node_local[start[k]:start[k + 1]]
+            if len(loc) != len(s.vertices):
+                continue
+            c, sn = math.cos(q0[k, 2]), math.sin(q0[k, 2])
+            world = np.stack([q0[k, 0] + c * loc[:, 0] - sn * loc[:, 1], q0[k, 1] + sn * loc[:, 0] + c * loc[:, 1]], 1)
+            self.bodies[k] = replace(s, vertices=world)
+            replaced += 1
+        return replaced
+
     def add_bonds(self, pairs) -> None:
         """Declare bonded pairs of dynamic bodies (i, j); contacts between them within gap_ini at
         the start become intact bonds."""

@@ -10,6 +10,7 @@ otherwise only the files the run added.
 from __future__ import annotations
 
 import csv
+import io
 import logging
 import shutil
 from pathlib import Path
@@ -25,19 +26,45 @@ def write_json(path: Path, data: dict) -> None:
     atomic_write_text(path, json_text(data) + "\n")
 
 
+class DamagedSeriesError(ValueError):
+    """series.csv cannot give back the rows a resume keeps (NUL bytes, a torn or missing row)."""
+
+
+def read_series_rows(path: Path, columns: list[str], n_rows: int) -> list[list[float]]:
+    """The first n_rows rows of series.csv, checked: raises DamagedSeriesError naming what is wrong
+    (a file copied while it was written can hold a block of NUL bytes in place of rows)."""
+    data = path.read_bytes()
+    nul = b"\0"
+    if nul in data:
+        raise DamagedSeriesError(f"{path}: {data.count(nul)} NUL bytes from byte {data.index(nul)} on "
+                                 f"(rows lost in a copy or a crash)")
+    old = list(csv.reader(io.StringIO(data.decode("utf-8"), newline="")))
+    if not old or old[0] != columns:
+        raise ValueError(f"{path}: columns {old[0] if old else []} do not match the scene's {columns}")
+    rows = old[1: n_rows + 1]
+    if len(rows) < n_rows:
+        raise DamagedSeriesError(f"{path}: {len(rows)} rows, the checkpoint needs {n_rows}")
+    try:
+        if any(len(r) != len(columns) for r in rows):
+            raise ValueError("a row with the wrong number of fields")
+        return [[float(v) for v in r] for r in rows]
+    except ValueError as e:
+        raise DamagedSeriesError(f"{path}: {e}") from None
+
+
 class SeriesWriter:
     """series.csv, appended one row per record and flushed (a crash keeps what was written)."""
 
-    def __init__(self, path: Path, columns: list[str], keep_rows: int | None = None):
-        """keep_rows: reopen an existing file keeping its first keep_rows rows (a resumed run)."""
+    def __init__(self, path: Path, columns: list[str], keep_rows: int | None = None,
+                 rows: list[list[float]] | None = None):
+        """keep_rows: reopen an existing file keeping its first keep_rows rows (a resumed run);
+        rows: those rows as given (rebuilt elsewhere) instead of read from the file."""
         self.path, self.columns = path, columns
         self.rows: list[list[float]] = []
-        if keep_rows is not None:
-            with open(path, newline="") as f:
-                old = list(csv.reader(f))
-            if old[0] != columns:
-                raise ValueError(f"{path}: columns {old[0]} do not match the scene's {columns}")
-            self.rows = [[float(v) for v in r] for r in old[1: keep_rows + 1]]
+        if rows is not None:
+            self.rows = [list(map(float, r)) for r in rows]
+        elif keep_rows is not None:
+            self.rows = read_series_rows(path, columns, keep_rows)
         self._f = open(path, "w", newline="")
         self._w = csv.writer(self._f)
         self._w.writerow(columns)
@@ -116,9 +143,31 @@ class RunFolder:
             self._log_handler.close()
 
     def open_series(self, columns: list[str], keep_rows: int | None = None) -> SeriesWriter:
-        """series.csv with these columns; keep_rows: a resumed run's rows up to its checkpoint."""
-        self.series = SeriesWriter(self.path / "series.csv", columns, keep_rows=keep_rows)
+        """series.csv with these columns; keep_rows: a resumed run's rows up to its checkpoint.
+        Where series.csv is damaged, those rows are rebuilt from run.h5's observables (the same
+        values, which the file's 10 digits came from), and the log says so."""
+        path = self.path / "series.csv"
+        try:
+            self.series = SeriesWriter(path, columns, keep_rows=keep_rows)
+        except DamagedSeriesError as damage:
+            rows = self._series_from_run_file(columns, keep_rows)
+            if rows is None:
+                raise
+            logging.getLogger(self.LOGGER).warning("%s; its first %d rows rebuilt from run.h5", damage, keep_rows)
+            self.series = SeriesWriter(path, columns, rows=rows)
         return self.series
+
+    def _series_from_run_file(self, columns: list[str], n_rows: int) -> list[list[float]] | None:
+        """The first n_rows records of run.h5's observables as series rows (None if it lacks them)."""
+        from gouge_warp.io.hdf5 import read_series
+
+        try:
+            series = read_series(self.path / "run.h5")
+        except (OSError, KeyError):
+            return None
+        if any(c not in series or len(series[c]["value"]) < n_rows for c in columns):
+            return None
+        return np.stack([np.asarray(series[c]["value"][:n_rows], float) for c in columns], axis=1).tolist()
 
     def close(self, quiet: bool = False) -> None:
         """Close run.h5 and series.csv; quiet: after a failure, where a second error must not hide the first."""

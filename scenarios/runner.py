@@ -63,8 +63,12 @@ class Runner:
         scene.sample = scene.make_sample()
         builder = scene.make_builder()
         scene.build(builder, scene.sample)
-        if geometry is not None:
+        if geometry is not None and "input_vertices" in geometry:
             builder.use_vertices(geometry["input_vertices"], geometry["input_vertex_start"])
+        elif geometry is not None:  # an older checkpoint's model, recovered from its run file
+            n = builder.use_contour_nodes(geometry["node_local"], geometry["body_node_start"], geometry["q0"])
+            self._geometry_note = (f"the polygons of {n} of {len(builder.bodies)} bodies taken from the run file's "
+                                   f"model tables (the checkpoint predates stored polygons)")
         scene.law = ContactLaw(**c.law_dict())
         guard = scene.overlap_fraction if c["overlap_fraction"] is None else c["overlap_fraction"]
         opts = ContactOptions(node_spacing=c["node_spacing"], skin=c["skin"], overlap_fraction=guard,
@@ -100,7 +104,7 @@ class Runner:
 
     def resume(self, out: str | Path, ckpt_path: Path) -> dict:
         """Continue the run in ``out`` from the checkpoint ``ckpt_path``."""
-        from gouge_warp.io.checkpoint import load_checkpoint, restore
+        from gouge_warp.io.checkpoint import load_checkpoint, packing_from_run_file, restore
 
         scene = self.scene
         self._t_start = time.perf_counter()
@@ -112,6 +116,14 @@ class Runner:
         # the finalize's own arithmetic leaves is accepted, with a warning (check_fingerprint).
         stored = ckpt["packing"]
         geometry = stored if "input_vertices" in stored and "input_vertex_start" in stored else None
+        if geometry is None:
+            # A checkpoint from before stored polygons: its model's tables, if the run file holds
+            # them to the last bit (their hashes are the checkpoint's), stand in for them. The
+            # rebuilt model must then match those tables up to round-off (check_fingerprint).
+            recovered = packing_from_run_file(Path(out) / "run.h5", ckpt["fingerprint"])
+            if recovered is not None:
+                ckpt = ckpt | {"packing": stored | recovered}
+                geometry = recovered
         self.build(cell_capacity=int(ckpt["fingerprint"]["cell_capacity"]), geometry=geometry)
         scene.sim = type(scene.sim)(scene.model, dt=float(ckpt["dt"]), check_interval=scene.sim.check_interval)
         extra = restore(scene.model, scene.state, scene.control, ckpt, round_off=True)
@@ -124,6 +136,8 @@ class Runner:
         self.folder = RunFolder(out)  # not claimed: a resumed run never removes files
         self._open_products(resume=ckpt | {"extra": extra})
         scene.log.info("resumed from %s at step %d", ckpt_path.name, int(ckpt["step"]))
+        if getattr(self, "_geometry_note", None):
+            scene.log.info(self._geometry_note)
         return self._loop()
 
     # -- pieces -------------------------------------------------------------------------------------

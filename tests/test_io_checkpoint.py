@@ -131,6 +131,43 @@ def test_tables_that_differ_by_round_off_only_are_accepted_on_resume(tmp_path, s
         ck.restore(other, other_state, other_control, old, round_off=True)
 
 
+@pytest.mark.parametrize("noise, accepted", [(1e-19, True), (1e-12, False)])
+def test_a_length_that_is_round_off_noise_is_measured_against_the_coordinates(tmp_path, noise, accepted):
+    """Zero-gap bonds (a tessellated grain's shared edges) have reference gaps that are round-off
+    noise, 1e-19 m at mm coordinates (the shear reference's all are): another machine's noise
+    differs by 100 % of the table's largest value, which is still round-off of the coordinates
+    they came from; a gap changed by 1e-12 m is not."""
+    model, sim, state, control = bonded_scene("cpu")
+    model.bond_gap0_np = np.full_like(model.bond_gap0_np, 1e-19)
+    path = ck.save_checkpoint(tmp_path / "c.h5", model, state, control, dt=sim.dt)
+    other, _, other_state, other_control = bonded_scene("cpu")
+    other.bond_gap0_np = model.bond_gap0_np + noise * np.cos(np.arange(len(model.bond_gap0_np)))
+    ckpt = ck.load_checkpoint(path)
+    if accepted:
+        with pytest.warns(UserWarning, match="round-off only"):
+            ck.restore(other, other_state, other_control, ckpt, round_off=True)
+    else:
+        with pytest.raises(ck.CheckpointMismatchError, match="not round-off: bond_gap0 differs by"):
+            ck.restore(other, other_state, other_control, ckpt, round_off=True)
+
+
+def test_a_run_files_model_tables_stand_in_only_when_they_hash_to_the_checkpoint(tmp_path):
+    from gouge_warp.io.hdf5 import RunFile
+
+    model, sim, state, control = bonded_scene("cpu")
+    ckpt = ck.load_checkpoint(ck.save_checkpoint(tmp_path / "c.h5", model, state, control, dt=sim.dt))
+    with RunFile(tmp_path / "run.h5", {}, overwrite=True) as f:
+        f.write_model(model)
+    tables = ck.packing_from_run_file(tmp_path / "run.h5", ckpt["fingerprint"])
+    assert tables is not None
+    for name, value in tables.items():
+        assert np.array_equal(value, ckpt["packing"].get(name, model.table(name))), name
+    assert ck.packing_from_run_file(tmp_path / "missing.h5", ckpt["fingerprint"]) is None
+    with h5py.File(tmp_path / "run.h5", "r+") as f:
+        f["model/bond_gap0"][0] += 1e-15
+    assert ck.packing_from_run_file(tmp_path / "run.h5", ckpt["fingerprint"]) is None
+
+
 def _two_checkpoints(tmp_path):
     model, sim, state, control = bonded_scene("cpu")
     paths = []

@@ -169,6 +169,81 @@ def test_resume_on_a_machine_that_regenerates_the_sample_differently(tmp_path, m
             resume_run(other, progress=False, overrides={"max_wall_time_s": None})
 
 
+def _without_stored_polygons(monkeypatch):
+    """As if the checkpoint predated those that carry their model (2026-12-17): no polygons and
+    no bond segments, lengths or positions in its packing."""
+    from gouge_warp.io import checkpoint
+
+    original = checkpoint.load_checkpoint
+
+    def load(path):
+        ckpt = original(path)
+        drop = ("input_vertices", "input_vertex_start", "bond_segment", "bond_lc", "bond_xi0")
+        return ckpt | {"packing": {k: v for k, v in ckpt["packing"].items() if k not in drop}}
+
+    monkeypatch.setattr(checkpoint, "load_checkpoint", load)
+
+
+def test_an_old_checkpoint_resumes_from_its_run_files_model_where_the_sample_differs(tmp_path, monkeypatch):
+    """A checkpoint without polygons, on a machine whose sample differs by far more than
+    round-off (as the 70-grain shear reference's does here: 6.8 um): its model's tables in run.h5,
+    which hash to the checkpoint's fingerprint, give the polygons. The rebuilt model equals them
+    up to round-off (its nodes come back through centroids), so the run goes on as a resume on
+    another device would: the same series to 1e-9 here. A run.h5 whose tables are not the
+    checkpoint's gives nothing, and the resume is refused as before."""
+    import h5py
+
+    full = tmp_path / "full"
+    run_scene(micro(), full, progress=False)
+    cut = tmp_path / "cut"
+    run_scene(micro(max_wall_time_s=1e-6), cut, progress=False)
+    other = tmp_path / "other"
+    run_scene(micro(max_wall_time_s=1e-6), other, progress=False)
+    with monkeypatch.context() as m:
+        _without_stored_polygons(m)
+        _jittered_add_body(m, 1e-3)
+        assert resume_run(cut, progress=False, overrides={"max_wall_time_s": None}) == 0
+        with h5py.File(other / "run.h5", "r+") as f:
+            f["model/node_local"][0, 0] += 1e-12  # not the checkpoint's model any more
+        with pytest.raises(ValueError, match=r"was written for a different model .*n_bonds: 336 in the checkpoint"):
+            resume_run(other, progress=False, overrides={"max_wall_time_s": None})
+    assert "the polygons of 34 of 36 bodies taken from the run file's model tables" in (cut / "run.log").read_text()
+    a = np.loadtxt(full / "series.csv", delimiter=",", skiprows=1)
+    b = np.loadtxt(cut / "series.csv", delimiter=",", skiprows=1)
+    assert a.shape == b.shape
+    assert np.allclose(a, b, rtol=1e-9, atol=0, equal_nan=True)
+
+
+def test_a_damaged_series_csv_is_rebuilt_from_run_h5_on_resume(tmp_path):
+    """A series.csv with a block of NUL bytes where rows were (the shear reference's copy from
+    the GPU machine had 2036 of them, eleven rows lost): a resume rebuilds the rows it keeps from
+    run.h5's observables, says so in run.log, and ends with the uninterrupted run's file to
+    the byte. A torn file that run.h5 cannot stand in for is refused, naming the damage."""
+    from gouge_warp.scenarios.run_folder import DamagedSeriesError, read_series_rows
+
+    full = tmp_path / "full"
+    run_scene(micro(), full, progress=False)
+    cut = tmp_path / "cut"
+    run_scene(micro(max_wall_time_s=1e-6), cut, progress=False)
+    path = cut / "series.csv"
+    data = bytearray(path.read_bytes())
+    start = data.index(b"\n") + 1  # the first row, the one the checkpoint keeps
+    data[start:start + 20] = b"\0" * 20
+    path.write_bytes(bytes(data))
+    assert resume_run(cut, progress=False, overrides={"max_wall_time_s": None}) == 0
+    assert "20 NUL bytes from byte" in (cut / "run.log").read_text()
+    assert path.read_bytes() == (full / "series.csv").read_bytes()
+
+    columns = path.read_text().splitlines()[0].split(",")
+    torn = tmp_path / "torn.csv"
+    torn.write_text(path.read_text().splitlines()[0] + "\n1,2\n")
+    with pytest.raises(DamagedSeriesError, match="wrong number of fields"):
+        read_series_rows(torn, columns, 1)
+    torn.write_text("\n".join(path.read_text().splitlines()[:2]) + "\n")  # the header and one row
+    with pytest.raises(DamagedSeriesError, match="1 rows, the checkpoint needs 3"):
+        read_series_rows(torn, columns, 3)
+
+
 def test_bad_input_resume_refuses_physics_overrides(tmp_path):
     cut = tmp_path / "cut"
     run_scene(micro(max_wall_time_s=1e-6), cut, progress=False)

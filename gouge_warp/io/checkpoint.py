@@ -96,8 +96,14 @@ def round_off_difference(model, packing: Mapping) -> tuple[float | None, str]:
     """How far this model's fingerprinted tables are from those a checkpoint stored: the largest
     relative difference of a float table (each relative to its largest magnitude), or None with
     the reason when they are not the same up to round-off (an integer table differs, a shape
-    differs, or the checkpoint does not hold the table: checkpoints written before 2026-12-17)."""
+    differs, or the checkpoint does not hold the table: checkpoints written before 2026-12-17).
+    Lengths (tables in m) are measured against the largest initial coordinate as well."""
     worst = 0.0
+    # A length computed from world coordinates carries their round-off, not its own: a zero-gap
+    # bond's reference gap is 1e-19 m of noise at mm coordinates. So lengths are measured
+    # against the largest coordinate (or their own largest value, if larger).
+    q0 = packing.get("q0")
+    coordinate = float(np.abs(np.asarray(q0)[:, :2]).max(initial=0.0)) if q0 is not None and len(q0) else 0.0
     for t in TABLES:
         if t.fingerprint is None:
             continue
@@ -113,12 +119,48 @@ def round_off_difference(model, packing: Mapping) -> tuple[float | None, str]:
                 return None, f"{t.name} differs ({int((a != b).sum())} entries)"
             continue
         scale = float(np.abs(b).max(initial=0.0))
+        if t.unit == "m":
+            scale = max(scale, coordinate)
         diff = float(np.abs(a - b).max(initial=0.0))
         rel = diff / scale if scale > 0 else (0.0 if diff == 0 else math.inf)
         if not rel <= ROUND_OFF:
             return None, f"{t.name} differs by {rel:.3g} of its largest value (round-off allows {ROUND_OFF:g})"
         worst = max(worst, rel)
     return worst, ""
+
+
+def packing_from_run_file(path: str | Path, fingerprint: Mapping) -> dict[str, np.ndarray] | None:
+    """The fingerprinted tables of the model that wrote a run file (its /model group), under
+    their checkpoint packing names, for a checkpoint written before checkpoints carried them
+    (2026-12-17): returned only when they hash to that checkpoint's fingerprint exactly, so
+    they are its model's tables to the last bit; None when the file lacks one or they differ."""
+    from gouge_warp.model import TABLES
+
+    path = Path(path)
+    if not path.exists():
+        return None
+    try:
+        with h5py.File(path, "r") as f:
+            if "model" not in f:
+                return None
+            g = f["model"]
+            h5 = {t.name: g[t.h5][()] for t in TABLES if t.h5 and t.h5 in g}
+    except (OSError, KeyError, ValueError) as e:  # an unreadable run file simply gives nothing
+        warnings.warn(f"{path}: its model tables cannot be read ({type(e).__name__}: {e})", UserWarning, stacklevel=2)
+        return None
+    # the two fingerprinted tables run.h5 does not write, from the ones it does
+    if "body_node_start" in h5:
+        start = np.asarray(h5["body_node_start"], np.int64)
+        h5["node_body"] = np.repeat(np.arange(len(start) - 1), np.diff(start))
+    if "bond_body_b" in h5:
+        h5["bond_partner"] = h5["bond_body_b"]
+    tables = {}
+    for group in ("geometry", "bonds"):
+        names = [t.name for t in TABLES if t.fingerprint == group]
+        if any(n not in h5 for n in names) or _digest(*(h5[n] for n in names)) != fingerprint.get(f"{group}_sha256"):
+            return None
+        tables |= {t.packing: h5[t.name] for t in TABLES if t.fingerprint == group}
+    return tables
 
 
 def check_fingerprint(model, ckpt: Mapping, source: str = "the checkpoint", round_off: bool = False) -> None:
