@@ -314,26 +314,31 @@ class ModelBuilder:
         self.bodies.append(BodySpec(v, float(density), vel, True, -1, name, motion, periodic_span, open_edges))
         return idx
 
-    def use_vertices(self, vertices: np.ndarray, start: np.ndarray) -> None:
+    def use_vertices(self, vertices: np.ndarray, start: np.ndarray, tolerance: float | None = 1e-6) -> float:
         """Replace every body's polygon by the one a model built before was given (its
         ``input_vertices`` and ``input_vertex_start`` tables, e.g. from a checkpoint): a resume
-        rebuilds exactly the model that wrote the checkpoint, even where this machine's numpy
-        regenerated the sample with other last bits. The bodies must be the same, in number and
-        in vertex count, and close to the stored ones (1e-6 of the sample's extent): anything
-        else is another sample, and raises."""
+        rebuilds exactly the model that wrote the checkpoint, even where this machine
+        regenerates the sample otherwise (another numpy's last bits; the 70-grain shear sample,
+        whose packing amplifies them, lands micrometres away). The bodies must be the same, in
+        number and in vertex count. With ``tolerance``, they must also lie within that fraction
+        of the sample's extent of this sample's polygons, or it raises, naming the body; None
+        accepts any distance. Returns the largest distance, m."""
         vertices, start = np.asarray(vertices, np.float64).reshape(-1, 2), np.asarray(start, np.int64)
         if len(start) != len(self.bodies) + 1:
             raise ValueError(f"the stored geometry has {len(start) - 1} bodies, this sample {len(self.bodies)}")
         extent = float(np.ptp(vertices, axis=0).max()) if len(vertices) else 0.0
+        worst = 0.0
         for k, s in enumerate(self.bodies):
             v = vertices[start[k]:start[k + 1]]
             if v.shape != s.vertices.shape:
                 raise ValueError(f"{s.name}: {len(v)} vertices stored, {len(s.vertices)} in this sample")
             moved = float(np.abs(v - s.vertices).max(initial=0.0))
-            if not moved <= 1e-6 * extent:
+            if tolerance is not None and not moved <= tolerance * extent:
                 raise ValueError(f"{s.name}: the stored polygon is {moved:.3g} m from this sample's (more than "
-                                 f"1e-6 of the extent, {extent:.3g} m): another sample, not round-off")
+                                 f"{tolerance:g} of the extent, {extent:.3g} m): another sample, not round-off")
+            worst = max(worst, moved)
             self.bodies[k] = replace(s, vertices=v.copy())
+        return worst
 
     def use_contour_nodes(self, node_local: np.ndarray, start: np.ndarray, q0: np.ndarray) -> int:
         """Replace each body's polygon by the contour nodes (body frame, poses q0) of a model built

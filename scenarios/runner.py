@@ -64,7 +64,12 @@ class Runner:
         builder = scene.make_builder()
         scene.build(builder, scene.sample)
         if geometry is not None and "input_vertices" in geometry:
-            builder.use_vertices(geometry["input_vertices"], geometry["input_vertex_start"])
+            # The run goes on with its own polygons whatever this machine regenerates (the
+            # fingerprint check after the build then holds the model to the checkpoint's tables)
+            moved = builder.use_vertices(geometry["input_vertices"], geometry["input_vertex_start"], tolerance=None)
+            if moved > 0:
+                self._geometry_note = (f"this machine regenerates the sample up to {moved:.3g} m away from the "
+                                       f"checkpoint's polygons; the run goes on with the checkpoint's")
         elif geometry is not None:  # an older checkpoint's model, recovered from its run file
             n = builder.use_contour_nodes(geometry["node_local"], geometry["body_node_start"], geometry["q0"])
             self._geometry_note = (f"the polygons of {n} of {len(builder.bodies)} bodies taken from the run file's "

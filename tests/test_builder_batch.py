@@ -3,6 +3,7 @@ against m calls of ``add_body``, and the per-vertex-count mass properties agains
 at a time (what a million-subgrain model is built with, in seconds instead of minutes)."""
 
 import numpy as np
+import pytest
 from scenes import ngon, rect
 
 from gouge_warp.laws import ContactLaw
@@ -78,3 +79,16 @@ def test_add_bodies_builds_the_model_add_body_builds():
             assert one.n_bonds == many.n_bonds > 0 and one.body_names == many.body_names
             assert (one.dt_critical, one.median_segment, one.inflate) == (many.dt_critical, many.median_segment,
                                                                           many.inflate)
+
+
+def test_use_vertices_checks_the_distance_only_when_asked():
+    b = ModelBuilder()
+    square = np.array([[0.0, 0.0], [1e-5, 0.0], [1e-5, 1e-5], [0.0, 1e-5]])
+    b.add_body(square)
+    moved = square + 2e-7
+    with pytest.raises(ValueError, match=r"body 0: the stored polygon is 2e-07 m from this sample's"):
+        b.use_vertices(moved, [0, 4])
+    assert b.use_vertices(moved, [0, 4], tolerance=None) == pytest.approx(2e-7)
+    assert np.array_equal(b.bodies[0].vertices, moved)
+    with pytest.raises(ValueError, match="3 vertices stored, 4 in this sample"):
+        b.use_vertices(moved[:3], [0, 3], tolerance=None)

@@ -148,8 +148,8 @@ def _jittered_add_body(monkeypatch, scale):
 def test_resume_on_a_machine_that_regenerates_the_sample_differently(tmp_path, monkeypatch):
     """A checkpoint stores the polygons its model was built from; a resume where the sample
     regenerates with other last bits (another numpy: 2.8e-10 m on a 60 um disc was seen) builds
-    from the stored ones and continues exactly as the uninterrupted run. A sample that differs
-    by more than round-off is refused, naming the body."""
+    from the stored ones and continues exactly as the uninterrupted run, as it does where the
+    sample regenerates farther away."""
     full = tmp_path / "full"
     run_scene(micro(), full, progress=False)
     cut = tmp_path / "cut"
@@ -161,12 +161,16 @@ def test_resume_on_a_machine_that_regenerates_the_sample_differently(tmp_path, m
     b = np.loadtxt(cut / "series.csv", delimiter=",", skiprows=1)
     assert np.array_equal(a, b, equal_nan=True)
 
+    # A sample that regenerates micrometres away (the 70-grain shear sample does on this machine):
+    # the run still goes on with its own polygons, exactly, and the log says how far they were.
     other = tmp_path / "other"
     run_scene(micro(max_wall_time_s=1e-6), other, progress=False)
     with monkeypatch.context() as m:
         _jittered_add_body(m, 1e-3)
-        with pytest.raises(ValueError, match=r"the stored polygon is .* another sample, not round-off"):
-            resume_run(other, progress=False, overrides={"max_wall_time_s": None})
+        assert resume_run(other, progress=False, overrides={"max_wall_time_s": None}) == 0
+    assert "regenerates the sample up to" in (other / "run.log").read_text()
+    b = np.loadtxt(other / "series.csv", delimiter=",", skiprows=1)
+    assert np.array_equal(a, b, equal_nan=True)
 
 
 def _without_stored_polygons(monkeypatch):
