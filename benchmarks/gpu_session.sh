@@ -246,10 +246,9 @@ case "${1:-main}" in
     mkdir -p /tmp/carry && cp .gpu/runs/* /tmp/carry/ && ls -la /tmp/carry ;;
   continue)
     # CONTINUE="shear": each partial reference run of an earlier session, rebuilt from its folder
-    # in docs/results/NAME-reference-gpu-partial plus the checkpoint and run file that stage-runs
-    # parked, resumed with max_wall_time_s = REF_WALL in the background; then like resume.
-    # (Checkpoints written before 2026-12-17's 2eb71e8, the shear's among them, do not store their
-    # polygons: they resume only where the sample regenerates bit for bit, i.e. on the GPU machine.)
+    # in docs/results/NAME-reference-partial (or -gpu-partial) plus the checkpoint and run file
+    # that stage-runs parked, resumed with max_wall_time_s = REF_WALL in the background; then like
+    # resume. (The shear's has CPU segments since 2026-12-18: it resumes anywhere, abfe169.)
     if ! PYTHONPATH=/tmp/gpusite python3 -c "import warp" 2>/dev/null; then
       setup > "$LOGS/setup.log" 2>&1 || { cat "$LOGS/setup.log"; exit 1; }
     fi
@@ -257,7 +256,8 @@ case "${1:-main}" in
     for name in ${CONTINUE:-shear}; do
       r="$RUNS/$name-reference"
       if [ ! -d "$r/checkpoints" ]; then
-        mkdir -p "$r" && cp docs/results/$name-reference-gpu-partial/* "$r/" \
+        src=docs/results/$name-reference-partial; [ -d "$src" ] || src=docs/results/$name-reference-gpu-partial
+        mkdir -p "$r" && cp "$src"/* "$r/" \
           && tar -xzf /tmp/carry/$name-reference-checkpoint.tgz -C "$RUNS" \
           && cp /tmp/carry/$name-reference-run.h5 "$r/run.h5" && chmod -R u+w "$r" || { echo "no staged $name run"; continue; }
       fi
