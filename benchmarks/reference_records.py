@@ -3,7 +3,7 @@ from their run folders: steps, wall time, steps/s and subgrain-steps/s, device, 
 whether the run finished or how far it got.
 
     python benchmarks/reference_records.py docs/results/oedometer-reference-gpu \\
-        docs/results/shear-reference-gpu-partial runs/brazilian-reference-1mms-cpu
+        docs/results/shear-reference-partial runs/brazilian-reference-1mms-cpu
 
 A finished run's steps and wall time come from its summary.json (all segments added up). A run
 stopped at its wall-time limit has no summary: its segments are read from run.log, each from
