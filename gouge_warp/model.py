@@ -187,6 +187,12 @@ class ContactOptions:
                              f"{self.node_list_capacity!r}")
 
 
+def local_to_world(local: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Body-frame points (n, 2) in world coordinates (m) at the pose q = (x, y, angle)."""
+    c, s = math.cos(q[2]), math.sin(q[2])
+    return np.stack([q[0] + c * local[:, 0] - s * local[:, 1], q[1] + s * local[:, 0] + c * local[:, 1]], 1)
+
+
 class ModelBuilder:
     """Collects bodies, walls and bonds, then finalizes them into a :class:`Model`.
 
@@ -355,9 +361,7 @@ class ModelBuilder:
             loc = node_local[start[k]:start[k + 1]]
             if len(loc) != len(s.vertices):
                 continue
-            c, sn = math.cos(q0[k, 2]), math.sin(q0[k, 2])
-            world = np.stack([q0[k, 0] + c * loc[:, 0] - sn * loc[:, 1], q0[k, 1] + sn * loc[:, 0] + c * loc[:, 1]], 1)
-            self.bodies[k] = replace(s, vertices=world)
+            self.bodies[k] = replace(s, vertices=local_to_world(loc, q0[k]))
             replaced += 1
         return replaced
 
@@ -885,13 +889,8 @@ class Model:
 
     def body_vertices_world(self, q: np.ndarray) -> list[np.ndarray]:
         """Contour nodes of every body in world coordinates for poses q (n_bodies, 3)."""
-        out = []
-        for k in range(self.n_bodies):
-            a, b = self.body_node_start_np[k], self.body_node_start_np[k + 1]
-            loc = self.node_local_np[a:b]
-            c, s = math.cos(q[k, 2]), math.sin(q[k, 2])
-            out.append(np.stack([q[k, 0] + c * loc[:, 0] - s * loc[:, 1], q[k, 1] + s * loc[:, 0] + c * loc[:, 1]], 1))
-        return out
+        start = self.body_node_start_np
+        return [local_to_world(self.node_local_np[start[k]:start[k + 1]], q[k]) for k in range(self.n_bodies)]
 
     def bodies_outside_grid(self, q: np.ndarray) -> np.ndarray:
         """Dynamic bodies whose centre (poses q, (n_bodies, 3), m) lies outside the broadphase

@@ -44,6 +44,7 @@ class Runner:
         self.segments = 1  # invocations (run, then each resume) that made this run
         self.wall_time_before_s = 0.0  # wall time of the segments before a resume, s
         self._t_start = time.perf_counter()
+        self._geometry_note = None  # where a resume's polygons came from, for run.log (build sets it)
 
     # -- build ------------------------------------------------------------------------------------
     def build(self, cell_capacity: int | None = None, geometry: dict | None = None) -> None:
@@ -141,7 +142,7 @@ class Runner:
         self.folder = RunFolder(out)  # not claimed: a resumed run never removes files
         self._open_products(resume=ckpt | {"extra": extra})
         scene.log.info("resumed from %s at step %d", ckpt_path.name, int(ckpt["step"]))
-        if getattr(self, "_geometry_note", None):
+        if self._geometry_note:
             scene.log.info(self._geometry_note)
         return self._loop()
 
