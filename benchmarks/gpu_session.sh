@@ -259,7 +259,8 @@ case "${1:-main}" in
         src=docs/results/$name-reference-partial; [ -d "$src" ] || src=docs/results/$name-reference-gpu-partial
         mkdir -p "$r" && cp "$src"/* "$r/" \
           && tar -xzf /tmp/carry/$name-reference-checkpoint.tgz -C "$RUNS" \
-          && cp /tmp/carry/$name-reference-run.h5 "$r/run.h5" && chmod -R u+w "$r" || { echo "no staged $name run"; continue; }
+          && cp /tmp/carry/$name-reference-run.h5 "$r/run.h5" && chmod -R u+w "$r" \
+          || { rm -rf "$r"; echo "no staged $name run: added to NEW"; NEW="${NEW:-} $name"; continue; }
       fi
       pgrep -f "gouge_warp (run|resume) .*$name-reference" >/dev/null && continue  # still going
       setsid nohup bash -c "python3 -m gouge_warp resume $r --set max_wall_time_s=$REF_WALL --quiet \
