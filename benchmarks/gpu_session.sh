@@ -65,9 +65,12 @@ install_tree() {  # the package-dir mapping of pyproject.toml, by copying (no pi
     && ln -s /tmp/pkg/gouge_warp /tmp/tree/gouge_warp && cd /tmp/tree
 }
 
-throughput_run() {  # LOGNAME "EXTRA ARGS": the hexagon throughput at TP_N, not saved (the log is)
-  timeout ${TP_T:-60} python3 benchmarks/throughput.py --device $DEV --n $TP_N --periodic no --steps 1000 \
-    --precision float64 $2 --no-save > "$LOGS/$1.log" 2>&1
+throughput_run() {  # LOGNAME "EXTRA ARGS" [N...]: the hexagon throughput at TP_N (or the Ns given),
+  # not saved unless TP_SAVE=1 (the log is; saved, throughput.json comes back in logs.tgz)
+  local n="${3:-$TP_N}" save=--no-save
+  [ -n "${TP_SAVE:-}" ] && [ -z "$2" ] && save=""
+  timeout ${TP_T:-60} python3 benchmarks/throughput.py --device $DEV --n $n --periodic no --steps 1000 \
+    --precision float64 $2 $save > "$LOGS/$1.log" 2>&1
   echo "$1 ${2:+($2) }rc=$? at $(elapsed) s"; grep "N=" "$LOGS/$1.log"
 }
 
@@ -218,11 +221,12 @@ case "${1:-main}" in
       echo "tests rc=$? at $(elapsed) s"; tail -n 12 "$LOGS/tests.log"
     fi
     if [ "$1" = check ] || [ "$1" = bench ]; then
-      throughput_run throughput ""
+      # (TP_PLAIN=0 skips the plain table, for a second call; TP_N_VAR: the Ns of the variants)
+      [ "${TP_PLAIN:-1}" = 0 ] || throughput_run throughput ""
       # TP_COND=1: the same with the rebuild's launches in a conditional graph node (#14: do they pay?)
-      [ -n "${TP_COND:-}" ] && throughput_run throughput_cond "--conditional on"
+      [ -n "${TP_COND:-}" ] && throughput_run throughput_cond "--conditional on" "${TP_N_VAR:-$TP_N}"
       # TP_GRAPH=64: the same with 64 steps per captured graph (16 by default)
-      [ -n "${TP_GRAPH:-}" ] && throughput_run throughput_graph "--graph-steps $TP_GRAPH"
+      [ -n "${TP_GRAPH:-}" ] && throughput_run throughput_graph "--graph-steps $TP_GRAPH" "${TP_N_VAR:-$TP_N}"
       # COHORT_N=20: a batched Brazilian cohort against one by one (benchmarks/cohort.py)
       if [ -n "${COHORT_N:-}" ]; then
         timeout ${COHORT_T:-150} python3 benchmarks/cohort.py --scene brazilian --preset tiny --n-worlds $COHORT_N \
