@@ -1,8 +1,12 @@
 #!/usr/bin/env bash
 # The GPU work of a session, in the few calls of the device tool (see ../shared/gpu/README.md).
 # The machine is given back 30 s after a call, so the calls follow each other at once:
-#   call 1 (carry .gpu/a):  mkdir -p /tmp/wparts && cp .gpu/a/part_* /tmp/wparts/
-#   call 2 (carry .gpu/b):  GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh main
+#   calls 1-5 (carry .gpu/aN): mkdir -p /tmp/wparts && cp .gpu/aN/part_* /tmp/wparts/
+#   call 6 (carry .gpu/b):  GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh main
+# (Warp's GPU build, ~79 MiB, in six parts: ../shared/gpu/stage-warp writes two, re-split with
+#  `cat .gpu/a/part_* .gpu/b/part_* | split -n 6 -d -a 1 - part_` into a1..a5 and b, wheels in b,
+#  so that a call's carry plus the tree, which holds the partial runs' checkpoints, stays within
+#  64 MiB)
 #   call 3..:               GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh poll 560
 # or, for the reference runs alone: REFS="shear oedometer" REF_WALL=540 ... gpu_session.sh refs
 # (SCENE:TAG runs a second case of a scene into TAG-reference; SET_TAG="--set key=value ..." adds
@@ -10,15 +14,13 @@
 # then ... gpu_session.sh resume (same warm machine) to continue them. A partial run of an earlier
 # session: call `stage-runs` (carry .gpu/runs), then CONTINUE="shear" ... gpu_session.sh continue
 # (NEW="brazilian" starts that reference beside it, RUN_TESTS=1 runs the CUDA tests beside both).
-# The next session's batch (2026-12-17 15:31 session's note; that session got no machine in eight
-# tries, 1260 s of its budget gone to refusals): a1, a2, stage-runs (each a few seconds), then
-#   CONTINUE=shear NEW=brazilian RUN_TESTS=1 RESTART=1 AGREE=1 TESTS_T=300 REF_WALL=1100
-#   MAIN_END=560 ... continue       (carry .gpu/b; the shear ~12 min of an idle GPU, the Brazilian
-#   reference ~11-14 min), then ... resume (the same warm machine; SWEEPS=brazilian_loading_rate_reference
-#   if time is left), and last TP_N="1000 16000 64000 250000" TP_T=150 TP_COND=1 TP_GRAPH=64 COHORT_N=20
-#   ... bench, then
-#   ... bonded (the 1e6 bonded packing and the bandwidth floor, ~6-9 min)
-#   (throughput and the cohort want the GPU to themselves: after the runs have stopped).
+# The batch of a lease (2026-12-18): a1..a5 (a few seconds each), then, carrying .gpu/b,
+#   TP_N="1000 16000 64000 250000" TP_T=150 TP_SAVE=1 COHORT_N=20 ... bench   (the idle GPU first)
+#   TP_PLAIN=0 TP_COND=1 TP_GRAPH=64 TP_N_VAR="1000 16000" ... bench         (#14's graph variants)
+#   CONTINUE=shear RUN_TESTS=1 RESTART=1 AGREE=1 TESTS_T=300 REF_WALL=1500 MAIN_END=560 ... continue
+#   ... resume (MAIN_END to what the budget leaves), each ending with the newest checkpoint, which
+#   goes into docs/results/shear-reference-partial/checkpoints/ on main with the run file;
+#   ... bonded (the 1e6 bonded packing and the bandwidth floor, ~6-9 min) when a lease has time.
 # Costs measured on an H100
 # (old law, RESULTS.md): shear reference ~15 min, oedometer ~4 min, Brazilian at 1 mm/s ~14 min,
 # each alone; with 30 device minutes a lease holds the shear and the oedometer (refs, then one
@@ -79,7 +81,7 @@ progress() {
     [ -f "$r/series.csv" ] || continue
     n=$(($(wc -l < "$r/series.csv") - 1))
     state=running; [ -f "$r/summary.json" ] && state=finished
-    grep -q "stopped at the wall-time limit" "$r/run.log" 2>/dev/null && [ ! -f "$r/summary.json" ] && state=stopped
+    grep -q "stopped at " "$r/run.log" 2>/dev/null && [ ! -f "$r/summary.json" ] && state=stopped
     echo "$(basename "$r"): $state, $n records, last: $(tail -n 1 "$r/series.csv" | cut -c1-200)"
   done | tee "$LOGS/progress.txt"
 }
@@ -259,8 +261,13 @@ case "${1:-main}" in
     install_tree && env_on
     for name in ${CONTINUE:-shear}; do
       r="$RUNS/$name-reference"
+      src=docs/results/$name-reference-partial; [ -d "$src" ] || src=docs/results/$name-reference-gpu-partial
+      if [ ! -d "$r/checkpoints" ] && [ -d "$src/checkpoints" ] && [ -f "$src/run.h5" ]; then
+        # (since 2026-12-18 the partial folder on main holds its newest checkpoint and run file:
+        # a checkpoint kept only in the git-ignored .gpu/runs was lost with its checkout)
+        cp -r "$src" "$r" && chmod -R u+w "$r" && echo "$name: from $src ($(ls "$r/checkpoints"))"
+      fi
       if [ ! -d "$r/checkpoints" ]; then
-        src=docs/results/$name-reference-partial; [ -d "$src" ] || src=docs/results/$name-reference-gpu-partial
         mkdir -p "$r" && cp "$src"/* "$r/" \
           && tar -xzf /tmp/carry/$name-reference-checkpoint.tgz -C "$RUNS" \
           && cp /tmp/carry/$name-reference-run.h5 "$r/run.h5" && chmod -R u+w "$r" \

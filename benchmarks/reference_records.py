@@ -3,7 +3,7 @@ from their run folders: steps, wall time, steps/s and subgrain-steps/s, device, 
 whether the run finished or how far it got.
 
     python benchmarks/reference_records.py docs/results/oedometer-reference-gpu \\
-        docs/results/shear-reference-partial runs/brazilian-reference-1mms-cpu
+        docs/results/shear-reference-first-partial runs/brazilian-reference-1mms-cpu
 
 A finished run's steps and wall time come from its summary.json (all segments added up). A run
 stopped at its wall-time limit has no summary: its segments are read from run.log, each from
@@ -29,7 +29,8 @@ from common import base_record, save_records  # noqa: E402
 BENCHMARK = {"brazilian": "brazilian_reference", "shear": "gouge_reference", "oedometer": "oedometer_reference"}
 STAMP = re.compile(r"^(\d{4}-\d\d-\d\d \d\d:\d\d:\d\d,\d{3}) (?:INFO|WARNING|ERROR) (.*)$")
 RUN_FAILED = re.compile(r"run failed at step (\d+)")
-STOP = re.compile(r"stopped at the wall-time limit .* at step (\d+), t = ([0-9.eE+-]+) s")
+# (the wall-time limit, the step limit or, since 2026-12-18, a stop request: Ctrl-C or SIGTERM)
+STOP = re.compile(r"stopped at (?:the wall-time limit|the step limit|a stop request) .* at step (\d+), t = ([0-9.eE+-]+) s")
 FAILED = re.compile(r"^\S*(Error|Exception): .* at step (\d+)")  # the traceback's last line
 RESUMED = re.compile(r"resumed from \S+ at step (\d+)")
 

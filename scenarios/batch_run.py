@@ -30,6 +30,7 @@ import numpy as np
 from gouge_warp.errors import InstabilityError
 from gouge_warp.io.plots import deferred
 
+from .interrupt import StopOnSignal, StopRequest
 from .run_folder import RunFolder
 from .runner import Runner
 
@@ -119,12 +120,17 @@ class BatchRunner:
             for r in started:
                 r.folder.remove_own_files()
             raise
-        if len(self.runners) == 1:
-            return self._loop()
-        # the members' figures are drawn in other processes while the batch steps on (one core
-        # is the stepping's on the CPU); each member's summary.json follows its figures
-        with deferred(workers=max(1, min(8, (os.cpu_count() or 2) - 1))):
-            return self._loop()
+        # one stop request for all members: after Ctrl-C or SIGTERM each stops at its next record
+        request = StopRequest()
+        for r in self.runners:
+            r.stop_request = request
+        with StopOnSignal(request):
+            if len(self.runners) == 1:
+                return self._loop()
+            # the members' figures are drawn in other processes while the batch steps on (one
+            # core is the stepping's on the CPU); each member's summary.json follows its figures
+            with deferred(workers=max(1, min(8, (os.cpu_count() or 2) - 1))):
+                return self._loop()
 
     def _loop(self) -> list:
         from gouge_warp.io.progress import Progress

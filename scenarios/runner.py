@@ -3,7 +3,7 @@
 It owns what every scene shares: the Model's finalization, the loop of chunks (each the steps of
 one record interval, from the scene's record travel and speed in physical units), the phases,
 the series records, snapshots (run.h5 and VTK), checkpoints, the ``max_wall_time_s`` and
-``max_steps`` stops, resume, the summary and the plots. The scene declares; the Runner calls it
+``max_steps`` stops, the clean stop on Ctrl-C or SIGTERM (scenarios/interrupt.py), resume, the summary and the plots. The scene declares; the Runner calls it
 between chunks and never the other way round. A scene never calls a kernel: it talks to the
 Simulator and reads host copies of the State.
 
@@ -24,6 +24,7 @@ from gouge_warp.io.plots import then
 from gouge_warp.jsonable import json_text
 from gouge_warp.provenance import code_commit
 
+from .interrupt import StopOnSignal, StopRequest
 from .run_folder import RunFolder
 
 
@@ -45,6 +46,7 @@ class Runner:
         self.wall_time_before_s = 0.0  # wall time of the segments before a resume, s
         self._t_start = time.perf_counter()
         self._geometry_note = None  # where a resume's polygons came from, for run.log (build sets it)
+        self.stop_request = StopRequest()  # set by Ctrl-C or SIGTERM inside _loop (scenarios/interrupt.py)
 
     # -- build ------------------------------------------------------------------------------------
     def build(self, cell_capacity: int | None = None, geometry: dict | None = None) -> None:
@@ -233,15 +235,16 @@ class Runner:
         """The chunks of the run to its end (or a stop): the scene's Simulator steps each one."""
         scene = self.scene
         try:
-            self._begin()
-            while True:
-                n = self._next_chunk()
-                if n is None:
-                    return self._end()
-                scene.sim.run(scene.state, scene.control, n)
-                result = self._after_chunk(n)
-                if result is not None:
-                    return result
+            with StopOnSignal(self.stop_request):
+                self._begin()
+                while True:
+                    n = self._next_chunk()
+                    if n is None:
+                        return self._end()
+                    scene.sim.run(scene.state, scene.control, n)
+                    result = self._after_chunk(n)
+                    if result is not None:
+                        return result
         except BaseException:
             self._failed()
             raise
@@ -288,6 +291,9 @@ class Runner:
             self._snapshot()
         if self.checkpoints.due(scene.state.step):
             self._checkpoint()
+        if self.stop_request.requested and not scene.done():
+            self._bar.close()
+            return self._stop(self.stop_request.reason())
         limit, max_steps = self._limit, self._max_steps
         if limit is not None and time.perf_counter() - self._t_start >= limit and not scene.done():
             self._bar.close()
