@@ -112,6 +112,7 @@ def main() -> int:
     build_batched = batched_parts["build"]
     failed = [s for s, r in zip(seeds, res) if isinstance(r, BaseException)]
     print(f"batched: {args.n_worlds} worlds in {t_batched:.1f} s" + (f"; failed: {failed}" if failed else ""))
+    print(f"  parts (s): {batched_parts}")  # (in the log that comes back from a GPU machine)
     rec = base_record("cohort", device_description(resolve_device(args.device))) | dict(
         scene=args.scene, preset=args.preset, sets={k: str(v) for k, v in parse_set(args.sets).items()},
         n_worlds=args.n_worlds, batched_s=t_batched, batched_build_s=build_batched, batched_parts_s=batched_parts,
