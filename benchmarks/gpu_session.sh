@@ -193,7 +193,7 @@ case "${1:-main}" in
       [ -f "$r/summary.json" ] && continue
       # (a run started by an earlier call may still be going: its wall-time limit outlives a call)
       pgrep -f "gouge_warp (run|resume) .*$(basename "$r")" >/dev/null && continue
-      setsid nohup bash -c "python3 -m gouge_warp resume $r --set max_wall_time_s=$REF_WALL --quiet \
+      setsid nohup bash -c "python3 -m gouge_warp resume $r --set device=$DEV --set checkpoint_every_s=60 --set max_wall_time_s=$REF_WALL --quiet \
         >> $r.out 2>&1" < /dev/null > /dev/null 2>&1 &
     done
     for r in ${NEW:-}; do
@@ -274,7 +274,7 @@ case "${1:-main}" in
           || { rm -rf "$r"; echo "no staged $name run: added to NEW"; NEW="${NEW:-} $name"; continue; }
       fi
       pgrep -f "gouge_warp (run|resume) .*$name-reference" >/dev/null && continue  # still going
-      setsid nohup bash -c "python3 -m gouge_warp resume $r --set max_wall_time_s=$REF_WALL --quiet \
+      setsid nohup bash -c "python3 -m gouge_warp resume $r --set device=$DEV --set checkpoint_every_s=60 --set max_wall_time_s=$REF_WALL --quiet \
         >> $r.out 2>&1" < /dev/null > /dev/null 2>&1 &
     done
     # NEW="brazilian": also start these reference runs afresh beside them (as in resume)
