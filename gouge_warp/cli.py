@@ -1,4 +1,4 @@
-"""Command line: ``gouge-warp run | resume | sample | sweep``.
+"""Command line: ``gouge-warp run | resume | status | sample | sweep``.
 
     gouge-warp run brazilian --out runs/b1 [--preset quick] [--config FILE] [--set k_n=4.2e15 ...]
     gouge-warp run brazilian --seeds 0..19 --out runs/cohort   (a cohort: one run per sample seed)
@@ -6,6 +6,7 @@
     gouge-warp sample brazilian --seed 3 --out samples/b3
     gouge-warp sweep scenarios/studies/brazilian_cohesion.toml --out runs/cohesion
     gouge-warp resume runs/b1
+    gouge-warp status runs/b1   (finished, stopped, failed or running; how far; the newest checkpoint)
 """
 
 from __future__ import annotations
@@ -95,6 +96,15 @@ def cmd_resume(args) -> int:
     return resume_run(Path(args.run_dir), progress=False if args.quiet else None, overrides=parse_set(args.sets))
 
 
+def cmd_status(args) -> int:
+    from gouge_warp.scenarios.run_status import describe, format_status
+
+    for d in args.run_dirs:
+        s = describe(d)
+        print(json.dumps(s, indent=1) if args.json else format_status(s))
+    return 0
+
+
 def cmd_sweep(args) -> int:
     from gouge_warp.scenarios.sweep import run_sweep
 
@@ -130,6 +140,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
                    help="change a run-control parameter for this segment: max_wall_time_s, checkpoint_every_s")
     s.set_defaults(func=cmd_resume)
+    t = sub.add_parser("status", help="how far a run got: finished, stopped, failed or running, its last record")
+    t.add_argument("run_dirs", nargs="+", metavar="run_dir")
+    t.add_argument("--json", action="store_true", help="the same as JSON")
+    t.set_defaults(func=cmd_status)
     w = sub.add_parser("sweep", help="run every case of a study file (TOML) and collect the summaries")
     w.add_argument("file")
     w.add_argument("--out", required=True)

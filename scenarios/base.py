@@ -28,6 +28,7 @@ class Scene:
     """Base class of scenes (see the module docstring)."""
 
     name = "scene"
+    progress_column: tuple[str, str] | None = None  # (series column, parameter it runs to)
     scene_params: list[Param] = []
     presets: dict[str, dict] = {}
     default_preset: str | None = None

@@ -33,6 +33,8 @@ from .run_folder import SeriesWriter
 
 class BrazilianScene(Scene):
     name = "brazilian"
+    # the series column and the parameter it runs to (`gouge-warp status`: how far a run got)
+    progress_column = ("axial_strain", "max_strain")
     scene_params = [
         Param("disc_diameter", 200e-6, "m", 0, None, "disc diameter D"),
         Param("subgrain_size", 10e-6, "m", 0, None, "mean subgrain diameter d"),

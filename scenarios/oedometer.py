@@ -53,6 +53,8 @@ def values_at_strains(strain: np.ndarray, columns: dict[str, np.ndarray],
 
 class OedometerScene(Scene):
     name = "oedometer"
+    # the series column and the parameter it runs to (`gouge-warp status`: how far a run got)
+    progress_column = ("vertical_strain", "max_strain")
     scene_params = [
         Param("n_grains", 10, "-", 1, 100000, "number of grains", kind=int, low_open=False),
         Param("box_size", 100e-6, "m", 0, None, "side of the square box"),

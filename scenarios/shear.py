@@ -47,6 +47,8 @@ from .run_folder import SeriesWriter
 
 class ShearScene(Scene):
     name = "shear"
+    # the series column and the parameter it runs to (`gouge-warp status`: how far a run got)
+    progress_column = ("shear_displacement", "shear_displacement")
     scene_params = [
         Param("n_grains", 70, "-", 1, 100000, "number of grains", kind=int, low_open=False),
         Param("d50", 285e-6, "m", 0, None, "median (area-weighted) grain diameter"),

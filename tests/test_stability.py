@@ -601,6 +601,10 @@ def test_failure_mid_run_keeps_log_series_and_last_good_checkpoint(device, tmp_p
     saved = load_checkpoint(ckpt)
     assert 0 < saved["step"] <= 3 * 20
     assert np.isfinite(saved["state"]["body_q"]).all() and np.isfinite(saved["state"]["body_qd"]).all()
+    from gouge_warp.scenarios.run_status import describe
+
+    status = describe(out)  # `gouge-warp status` reads it back as failed, after its last good record
+    assert status["state"] == "failed" and status["step"] >= saved["step"]
 
 
 # -- the long run (slow: pytest -m slow) --------------------------------------------------------------

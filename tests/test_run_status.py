@@ -1,0 +1,51 @@
+"""`gouge-warp status`: a run folder read back as finished, stopped, running or killed."""
+
+import shutil
+
+import pytest
+
+from gouge_warp.cli import main
+from gouge_warp.scenarios.brazilian import BrazilianScene
+from gouge_warp.scenarios.run_status import describe, format_status
+from gouge_warp.scenarios.runner import run_scene
+
+MICRO = dict(disc_diameter=60e-6, subgrain_size=10e-6, platen_velocity=1.0, max_strain=0.004, record_strain=1e-4,
+             snapshot_every=10, device="cpu", vtk=False)
+
+
+def micro(**kw):
+    return BrazilianScene(BrazilianScene.configure("quick", None, MICRO | kw))
+
+
+def test_finished_run(tmp_path):
+    summary = run_scene(micro(), tmp_path / "done", progress=False)
+    s = describe(tmp_path / "done")
+    assert s["state"] == "finished" and s["steps"] == summary["steps"] and s["segments"] == 1
+    assert "progress" not in s  # (a finished run says how it ended instead)
+    assert s["checkpoint"]["step"] == summary["steps"]
+    assert float(s["last_record"]["axial_strain"][0]) > 0 and s["last_record"]["sigma_eq"][1] == "Pa"
+
+
+def test_stopped_run_moved_elsewhere_names_its_new_folder_and_how_far_it_got(tmp_path):
+    stopped = run_scene(micro(max_wall_time_s=1e-6), tmp_path / "cut", progress=False)
+    shutil.move(tmp_path / "cut", tmp_path / "moved")
+    s = describe(tmp_path / "moved")
+    assert s["state"] == "stopped" and "wall-time limit" in s["why"]
+    assert s["resume"] == f"gouge-warp resume {tmp_path / 'moved'}"
+    assert s["checkpoint"]["step"] == s["step"] == stopped["steps"]
+    p = s["progress"]
+    assert p["column"] == "axial_strain" and p["target"] == pytest.approx(0.004) and 0 < p["fraction"] < 1
+    text = format_status(s)
+    assert "continue with: gouge-warp resume" in text and "% " not in text.split("progress:")[0]
+
+
+def test_a_log_without_an_end_line_reads_as_running_or_killed(tmp_path):
+    run_scene(micro(max_wall_time_s=1e-6), tmp_path / "cut", progress=False)
+    log = tmp_path / "cut" / "run.log"
+    log.write_text("".join(l for l in log.read_text().splitlines(True) if "stopped at" not in l))
+    assert describe(tmp_path / "cut")["state"] == "running or killed"
+
+
+def test_status_of_a_folder_that_is_not_a_run(tmp_path, capsys):
+    assert main(["status", str(tmp_path)]) == 2
+    assert "not a run folder (no config.json)" in capsys.readouterr().err
