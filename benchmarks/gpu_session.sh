@@ -259,7 +259,7 @@ case "${1:-main}" in
       setup > "$LOGS/setup.log" 2>&1 || { cat "$LOGS/setup.log"; exit 1; }
     fi
     install_tree && env_on
-    for name in ${CONTINUE:-shear}; do
+    for name in ${CONTINUE-shear}; do  # (CONTINUE="" continues nothing)
       r="$RUNS/$name-reference"
       src=docs/results/$name-reference-partial; [ -d "$src" ] || src=docs/results/$name-reference-gpu-partial
       if [ ! -d "$r/checkpoints" ] && [ -d "$src/checkpoints" ] && [ -f "$src/run.h5" ]; then
