@@ -16,7 +16,6 @@ records name the folder, so a later reading of the same run (resumed further) is
 from __future__ import annotations
 
 import argparse
-import datetime as dt
 import json
 import re
 import sys
@@ -27,44 +26,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import base_record, save_records  # noqa: E402
 
 BENCHMARK = {"brazilian": "brazilian_reference", "shear": "gouge_reference", "oedometer": "oedometer_reference"}
-STAMP = re.compile(r"^(\d{4}-\d\d-\d\d \d\d:\d\d:\d\d,\d{3}) (?:INFO|WARNING|ERROR) (.*)$")
-RUN_FAILED = re.compile(r"run failed at step (\d+)")
-# (the wall-time limit, the step limit or, since 2026-12-18, a stop request: Ctrl-C or SIGTERM)
-STOP = re.compile(r"stopped at (?:the wall-time limit|the step limit|a stop request) .* at step (\d+), t = ([0-9.eE+-]+) s")
-FAILED = re.compile(r"^\S*(Error|Exception): .* at step (\d+)")  # the traceback's last line
-RESUMED = re.compile(r"resumed from \S+ at step (\d+)")
-
-
-def _time(stamp: str) -> dt.datetime:
-    return dt.datetime.strptime(stamp, "%Y-%m-%d %H:%M:%S,%f")
-
-
-def segments(log: str) -> list[dict]:
-    """The run's segments from run.log: start, end (the last line logged), first and last step."""
-    out: list[dict] = []
-    for line in log.splitlines():
-        m = STAMP.match(line)
-        f = FAILED.match(line)
-        if f and out and "end_step" not in out[-1]:  # a segment that stopped on an error
-            out[-1]["end_step"], out[-1]["error"] = int(f.group(2)), line[:300]
-            continue
-        if not m:
-            continue
-        when, text = _time(m.group(1)), m.group(2)
-        r = RESUMED.search(text)
-        if text.startswith("scene ") and (not out or "end_step" in out[-1]):
-            out.append(dict(start=when, first_step=0, scene=json.loads(text.split(": ", 1)[1])))
-        elif r:
-            out.append(dict(start=when, first_step=int(r.group(1))))
-        if out:
-            out[-1]["end"] = when
-            s = STOP.search(text)
-            fail = RUN_FAILED.search(text)
-            if fail and "end_step" not in out[-1]:  # (the Runner's own line: timed, unlike the traceback)
-                out[-1]["end_step"], out[-1]["failed_line"] = int(fail.group(1)), text[:300]
-            if s and "end_step" not in out[-1]:
-                out[-1]["end_step"], out[-1]["end_time_s"] = int(s.group(1)), float(s.group(2))
-    return out
+# run.log's segments: the parser `gouge-warp status` reads them with
+from gouge_warp.scenarios.run_status import log_segments as segments  # noqa: E402
 
 
 def record(folder: Path) -> dict:

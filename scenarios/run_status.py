@@ -2,7 +2,7 @@
 
 What a user of a long run asks: is it finished, stopped (and how to continue it), failed, or
 still going; how far it got (its last record, and the fraction of the distance or strain it runs
-to); which checkpoint a resume would start from; which devices made its segments. Everything is
+to); which checkpoint a resume would start from. Everything is
 read from the files the Runner writes: summary.json (a finished run), run.log (each segment's
 start line and its end: "stopped at ...", "run failed ...", "finished"), series.csv with
 series_units.json, config.json and checkpoints/. A run whose log has no end line after its last
@@ -12,15 +12,56 @@ start is still running, or was killed (the newest checkpoint's age tells which i
 from __future__ import annotations
 
 import csv
+import datetime as dt
 import json
 import re
 import time
 from pathlib import Path
 
-_START = re.compile(r"^(\S+ \S+) INFO (scene \w+:|resumed from (\S+) at step (\d+))")
-_STOP = re.compile(r"^(\S+ \S+) INFO stopped at (.*?) at step (\d+), t = (\S+) s; continue with: (.*)$")
-_FAILED = re.compile(r"^(\S+ \S+) ERROR run failed at step (\d+)")
-_DEVICE = re.compile(r'"device": "([^"]+)"')
+from gouge_warp.io.checkpoint import list_checkpoints
+
+# run.log's lines, as the Runner writes them (scenarios/run_folder.py's format)
+STAMP = re.compile(r"^(\d{4}-\d\d-\d\d \d\d:\d\d:\d\d,\d{3}) (?:INFO|WARNING|ERROR) (.*)$")
+RUN_FAILED = re.compile(r"run failed at step (\d+)")
+# (the wall-time limit, the step limit or, since 2026-12-18, a stop request: Ctrl-C or SIGTERM)
+STOP = re.compile(r"stopped at ((?:the wall-time limit|the step limit|a stop request) .*) at step (\d+), "
+                  r"t = ([0-9.eE+-]+) s")
+FAILED = re.compile(r"^\S*(Error|Exception): .* at step (\d+)")  # the traceback's last line
+RESUMED = re.compile(r"resumed from \S+ at step (\d+)")
+
+
+def _time(stamp: str) -> dt.datetime:
+    return dt.datetime.strptime(stamp, "%Y-%m-%d %H:%M:%S,%f")
+
+
+def log_segments(log: str) -> list[dict]:
+    """A run's segments (the run, then each resume) from the text of its run.log: start, end (the
+    last line logged), first step; and how it ended, where it did: ``end_step`` with
+    ``stopped_at`` (the stop's reason) and ``end_time_s``, or ``failed_line`` / ``error``."""
+    out: list[dict] = []
+    for line in log.splitlines():
+        m = STAMP.match(line)
+        f = FAILED.match(line)
+        if f and out and "end_step" not in out[-1]:  # a segment that stopped on an error
+            out[-1]["end_step"], out[-1]["error"] = int(f.group(2)), line[:300]
+            continue
+        if not m:
+            continue
+        when, text = _time(m.group(1)), m.group(2)
+        r = RESUMED.search(text)
+        if text.startswith("scene ") and (not out or "end_step" in out[-1]):
+            out.append(dict(start=when, first_step=0, scene=json.loads(text.split(": ", 1)[1])))
+        elif r:
+            out.append(dict(start=when, first_step=int(r.group(1))))
+        if out:
+            out[-1]["end"] = when
+            st = STOP.search(text)
+            fail = RUN_FAILED.search(text)
+            if fail and "end_step" not in out[-1]:  # (the Runner's own line: timed, unlike the traceback)
+                out[-1]["end_step"], out[-1]["failed_line"] = int(fail.group(1)), text[:300]
+            if st and "end_step" not in out[-1]:
+                out[-1] |= dict(end_step=int(st.group(2)), end_time_s=float(st.group(3)), stopped_at=st.group(1))
+    return out
 
 
 def _last_row(path: Path) -> dict | None:
@@ -43,21 +84,17 @@ def describe(run_dir: str | Path) -> dict:
         raise FileNotFoundError(f"{run} is not a run folder (no config.json)")
     config = json.loads((run / "config.json").read_text())
     out: dict = dict(run=str(run), scene=config.get("scene"), preset=config.get("preset"))
-    log = (run / "run.log").read_text().splitlines() if (run / "run.log").exists() else []
-    segments, end = [], None
-    for line in log:
-        if m := _START.match(line):
-            dev = _DEVICE.search(line)
-            segments.append(dict(started=m.group(1), device=dev.group(1) if dev else None,
-                                 from_step=int(m.group(4)) if m.group(4) else 0))
-            end = None
-        elif m := _STOP.match(line):
-            # (the logged command names the folder where it ran; this one may have moved since)
-            end = dict(state="stopped", why=m.group(2), step=int(m.group(3)), time_s=float(m.group(4)),
-                       resume=f"gouge-warp resume {run}", at=m.group(1))
-        elif m := _FAILED.match(line):
-            end = dict(state="failed", step=int(m.group(2)), at=m.group(1))
+    segments = log_segments((run / "run.log").read_text()) if (run / "run.log").exists() else []
     out["segments"] = len(segments)
+    last = segments[-1] if segments else {}
+    if "stopped_at" in last:
+        # (the logged command names the folder where it ran; this one may have moved since)
+        end = dict(state="stopped", why=last["stopped_at"], step=last["end_step"], time_s=last["end_time_s"],
+                   resume=f"gouge-warp resume {run}", at=f"{last['end']:%Y-%m-%d %H:%M:%S}")
+    elif "end_step" in last:
+        end = dict(state="failed", step=last["end_step"], at=f"{last['end']:%Y-%m-%d %H:%M:%S}")
+    else:
+        end = None
     if (run / "summary.json").exists():
         summary = json.loads((run / "summary.json").read_text())
         out.update(state="finished", steps=summary.get("steps"), wall_time_s=summary.get("wall_time_s"),
@@ -83,7 +120,7 @@ def describe(run_dir: str | Path) -> dict:
                                    parameter=column[1], fraction=float(row[column[0]]) / float(config[column[1]]))
         except ValueError:
             pass
-    ckpts = sorted((run / "checkpoints").glob("ckpt_*.h5")) if (run / "checkpoints").exists() else []
+    ckpts = list_checkpoints(run)
     if ckpts:
         newest = ckpts[-1]
         out["checkpoint"] = dict(name=newest.name, step=int(newest.stem.split("_")[1]),

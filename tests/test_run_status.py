@@ -36,7 +36,8 @@ def test_stopped_run_moved_elsewhere_names_its_new_folder_and_how_far_it_got(tmp
     p = s["progress"]
     assert p["column"] == "axial_strain" and p["target"] == pytest.approx(0.004) and 0 < p["fraction"] < 1
     text = format_status(s)
-    assert "continue with: gouge-warp resume" in text and "% " not in text.split("progress:")[0]
+    assert f"continue with: gouge-warp resume {tmp_path / 'moved'}" in text
+    assert f"axial_strain {p['value']:.4g} of 0.004 (max_strain), {100 * p['fraction']:.1f} %" in text
 
 
 def test_a_log_without_an_end_line_reads_as_running_or_killed(tmp_path):
