@@ -91,11 +91,15 @@ def hexagon_packing(builder_cls, n: int, r: float, seed: int = 0, periodic: bool
 
 
 def stage_scene(scene: str, n: int = 1000, preset: str | None = None, device: str = "cpu",
-                cell_capacity: int | None = None):
+                cell_capacity: int | None = None, run_dir: str | None = None):
     """The case that the stage benchmarks replay: "packing", throughput.py's hexagons (n bodies,
     unbonded, pressed by a wall), "bonded", its loaded bonded packing (n bodies), or
     "brazilian", the disc as its scene builds it (bonded; the platens not yet loading it). ``cell_capacity``: the packing's grid cell capacity (None: the
-    default). Returns (model, sim, state, control), not yet stepped."""
+    default). With ``run_dir`` (a run folder: any scene), the run's scene in the state of its
+    newest checkpoint, as ``gouge-warp resume`` would continue it (``scene`` is then ignored).
+    Returns (model, sim, state, control), not yet stepped."""
+    if run_dir is not None:
+        return restored_run(run_dir, device)
     from gouge_warp.laws import ContactLaw
     from gouge_warp.model import ContactOptions, ModelBuilder
     from gouge_warp.simulator import Simulator
@@ -119,6 +123,30 @@ def stage_scene(scene: str, n: int = 1000, preset: str | None = None, device: st
 
     s = BrazilianScene(BrazilianScene.configure(preset, None, {"device": device, "vtk": False}))
     Runner(s, progress=False).build()
+    return s.model, s.sim, s.state, s.control
+
+
+def restored_run(run_dir: str, device: str = "cpu"):
+    """(model, sim, state, control) of the run folder ``run_dir`` at its newest checkpoint, on
+    ``device``, built as ``gouge-warp resume`` builds it; nothing is written to the folder."""
+
+    from gouge_warp.config import resolve
+    from gouge_warp.io.checkpoint import latest_checkpoint
+    from gouge_warp.scenarios import scene_class
+    from gouge_warp.scenarios.runner import Runner
+
+    run_dir = Path(run_dir)
+    ckpt = latest_checkpoint(run_dir)
+    if ckpt is None:
+        raise SystemExit(f"{run_dir}: no valid checkpoint to start from")
+    saved = json.loads((run_dir / "config.json").read_text())
+    cls = scene_class(saved["scene"])
+    names = {p.name for p in cls.params()}
+    cfg = resolve(cls.params(), {k: v for k, v in saved.items() if k in names}, None,
+                  {"device": device, "vtk": False})
+    s = cls(cfg)
+    Runner(s, progress=False).restore_from(run_dir, ckpt)
+    print(f"{run_dir}: {saved['scene']} at step {s.steps} ({ckpt.name})", flush=True)
     return s.model, s.sim, s.state, s.control
 
 

@@ -3,9 +3,11 @@ the packing of throughput.py or the Brazilian disc, from the stage modules' own 
 
     python benchmarks/stage_times.py --n 4000 16000 [--repeats 200] [--device cpu]
     python benchmarks/stage_times.py --scene brazilian [--preset quick]
+    python benchmarks/stage_times.py --run docs/results/shear-reference-partial --steps 200
 
 After ``--steps`` steps (1000: the packing pressed into contact) each stage's launches are
-replayed ``repeats`` times on the same state (the broadphase line is its skin check, not a
+replayed ``repeats`` times on the same state (``--run DIR``: a run folder's scene from its
+newest checkpoint, stepped ``--steps`` further) (the broadphase line is its skin check, not a
 rebuild). For A/B comparisons of two trees run them alternately on the same machine
 (PYTHONPATH to the other tree's package, as benchmarks/compare_paths.py lays it out); on a
 noisy machine, count instructions instead (benchmarks/stage_instructions.py).
@@ -33,11 +35,15 @@ def main() -> int:
     ap.add_argument("--steps", type=int, default=1000)
     ap.add_argument("--repeats", type=int, default=200)
     ap.add_argument("--device", default="cpu")
+    ap.add_argument("--run", default=None, help="a run folder: time its scene at its newest checkpoint")
     ap.add_argument("--cell-capacity", type=int, default=None, help="the packing's segments per grid cell "
                     "(default: the model's own choice)")
     args = ap.parse_args()
+    if args.run is not None:
+        args.scene = Path(args.run).name
     for n in args.n if args.scene == "packing" else [None]:
-        model, sim, state, control = stage_scene(args.scene, n, args.preset, args.device, args.cell_capacity)
+        model, sim, state, control = stage_scene(args.scene, n, args.preset, args.device, args.cell_capacity,
+                                                 args.run)
         n = model.n_bodies if n is None else n
         sim.run(state, control, args.steps)
         times = {}

@@ -112,11 +112,24 @@ class Runner:
 
     def resume(self, out: str | Path, ckpt_path: Path) -> dict:
         """Continue the run in ``out`` from the checkpoint ``ckpt_path``."""
-        from gouge_warp.io.checkpoint import load_checkpoint, packing_from_run_file, restore
-
         scene = self.scene
         self._t_start = time.perf_counter()
         self._check_writers()
+        ckpt, extra = self.restore_from(out, ckpt_path)
+        self.folder = RunFolder(out)  # not claimed: a resumed run never removes files
+        self._open_products(resume=ckpt | {"extra": extra})
+        scene.log.info("resumed from %s at step %d", ckpt_path.name, int(ckpt["step"]))
+        if self._geometry_note:
+            scene.log.info(self._geometry_note)
+        return self._loop()
+
+    def restore_from(self, out: str | Path, ckpt_path: Path) -> tuple[dict, dict]:
+        """Build the scene of the run in ``out`` and put it in the state of the checkpoint
+        ``ckpt_path`` (no products opened, nothing written): what resume continues from, and what
+        benchmarks/stage_times.py --run times. Returns the checkpoint and its extra fields."""
+        from gouge_warp.io.checkpoint import load_checkpoint, packing_from_run_file, restore
+
+        scene = self.scene
         ckpt = load_checkpoint(ckpt_path)
         # Another machine's numpy may regenerate the sample with other last bits. So the model is
         # built from the polygons the checkpoint stored (where it has them), and keeps the
@@ -141,12 +154,7 @@ class Runner:
         scene.steps = self.steps
         scene.restore_persisted(extra)
         scene.apply_controls()
-        self.folder = RunFolder(out)  # not claimed: a resumed run never removes files
-        self._open_products(resume=ckpt | {"extra": extra})
-        scene.log.info("resumed from %s at step %d", ckpt_path.name, int(ckpt["step"]))
-        if self._geometry_note:
-            scene.log.info(self._geometry_note)
-        return self._loop()
+        return ckpt, extra
 
     # -- pieces -------------------------------------------------------------------------------------
     def _check_writers(self) -> None:
