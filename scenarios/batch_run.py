@@ -31,7 +31,7 @@ from gouge_warp.errors import InstabilityError
 from gouge_warp.io.plots import deferred
 
 from .interrupt import StopOnSignal, StopRequest
-from .run_folder import RunFolder
+from .run_folder import RunFolder, refuse_if_busy
 from .runner import Runner
 
 
@@ -107,6 +107,8 @@ class BatchRunner:
         outs = [Path(o) for o in outs]
         if len(outs) != len(self.runners):
             raise ValueError(f"{len(self.runners)} scenes need as many run folders, got {len(outs)}")
+        for out in outs:
+            refuse_if_busy(out)
         self.build()  # any failure here leaves no folder behind
         started = []
         try:
@@ -148,6 +150,7 @@ class BatchRunner:
                 continue
             if n is None:
                 results[k] = r._end()
+                r.folder.release()
             else:
                 pending[k] = chunk[k] = n
                 live.append(k)
@@ -199,7 +202,7 @@ class BatchRunner:
                                 continue
                             result = r._end()
                         results[k] = result
-                        r.folder.close_log()
+                        r.folder.release()
                     except Exception as exc:  # noqa: BLE001
                         self._member_failed(k, exc, results)
                     del pending[k]
@@ -224,7 +227,7 @@ class BatchRunner:
         try:
             r._failed()
         finally:
-            r.folder.close_log()
+            r.folder.release()
         results[k] = exc
 
     def _shrink(self, pending) -> None:

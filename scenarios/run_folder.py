@@ -5,20 +5,79 @@ record), run.h5 (model tables, series, snapshots, events; gouge_warp.io.hdf5.Run
 run.log. Snapshots, VTK files and checkpoints are the Runner's. A run that fails before its first
 step leaves the folder as it found it: the folder itself is removed if the run created it,
 otherwise only the files the run added.
+
+One process at a time: a run or resume holds an advisory lock on the folder's ``run.lock`` (who
+holds it: pid, host, start, in the file) for as long as it writes there, so that a second
+``gouge-warp resume`` of a run still going (a batch job submitted twice, a resume typed in another
+terminal) is refused instead of interleaving its rows, snapshots and checkpoints with the first
+one's. The operating system drops the lock when the process ends, however it ends (a kill -9 or a
+lost node leaves no stale lock to clean up); the file itself stays, harmless.
 """
 
 from __future__ import annotations
 
 import csv
+import datetime
 import io
+import json
 import logging
+import os
+import platform
 import shutil
+import sys
 from pathlib import Path
 
 import numpy as np
 
 from gouge_warp.io.atomic import atomic_write_text
 from gouge_warp.jsonable import json_text
+
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - Windows: no advisory lock, a second process is not refused
+    fcntl = None
+
+LOCK_NAME = "run.lock"
+
+
+class RunFolderBusyError(ValueError):
+    """Another live process writes to this run folder (it holds the folder's run.lock)."""
+
+
+def busy_error(path: Path, who: dict) -> RunFolderBusyError:
+    return RunFolderBusyError(
+        f"{path} is in use by another gouge-warp process (pid {who.get('pid', '?')} on {who.get('host', '?')}, "
+        f"since {who.get('since', '?')}): wait for it to stop, or stop it (Ctrl-C or SIGTERM stops it at its "
+        f"next record with a checkpoint); `gouge-warp status {path}` says where it stands")
+
+
+def refuse_if_busy(path: str | Path) -> None:
+    """RunFolderBusyError when a live process holds the folder's lock (a check before a long
+    build; the lock itself is taken by RunFolder.claim or RunFolder.lock)."""
+    who = lock_holder(path)
+    if who is not None:
+        raise busy_error(Path(path), who)
+
+
+def lock_holder(path: str | Path) -> dict | None:
+    """Who holds the run folder's lock (pid, host, since, command: what run.lock says), or None
+    when no live process does. Takes nothing: a free lock is let go at once."""
+    lock = Path(path) / LOCK_NAME
+    if fcntl is None or not lock.exists():
+        return None
+    with open(lock) as f:  # (read-only: a folder one may only read can still be asked)
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            f.seek(0)
+            try:
+                return json.loads(f.read() or "{}")
+            except ValueError:
+                return {}
+        except OSError:  # a filesystem without locks: nobody can be said to hold it
+            return None
+        fcntl.flock(f, fcntl.LOCK_UN)
+    return None
 
 
 def write_json(path: Path, data: dict) -> None:
@@ -99,13 +158,54 @@ class RunFolder:
         self._log_handler: logging.Handler | None = None
         self._created = False
         self._preexisting: set[str] | None = None  # None: a resumed run, whose files are never removed
+        self._lock = None  # the open run.lock while this process holds it
+
+    # -- one writer at a time -----------------------------------------------------------------------
+    def lock(self) -> None:
+        """Take the folder's lock (the folder must exist), or raise RunFolderBusyError naming the
+        process that holds it. Kept until release() or the end of the process."""
+        if fcntl is None or self._lock is not None:
+            return
+        f = open(self.path / LOCK_NAME, "a+")
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            f.seek(0)
+            try:
+                who = json.loads(f.read() or "{}")
+            except ValueError:
+                who = {}
+            f.close()
+            raise busy_error(self.path, who) from None
+        except OSError as exc:  # a filesystem without locks (ENOLCK): run, unguarded, and say so
+            logging.getLogger(self.LOGGER).warning("%s: no lock on this filesystem (%s): a second process "
+                                                   "writing this folder would not be refused", self.path, exc)
+            f.close()
+            return
+        f.seek(0)
+        f.truncate()
+        f.write(json.dumps(dict(pid=os.getpid(), host=platform.node(),
+                                since=datetime.datetime.now().strftime("%Y-%m-%d %H:%M:%S"),
+                                command=" ".join(sys.argv))) + "\n")
+        f.flush()
+        self._lock = f
+
+    def release(self) -> None:
+        """The folder let go: the log handler closed and the lock given back."""
+        self.close_log()
+        if self._lock is not None:
+            self._lock.close()  # (closing the file drops its lock)
+            self._lock = None
 
     # -- a new run ----------------------------------------------------------------------------------
     def claim(self) -> None:
-        """Create the folder (or remember what an existing one holds) for a new run."""
-        self._created = not self.path.exists()
+        """Create the folder (or remember what an existing one holds) for a new run, and lock it:
+        a folder another process is writing is refused before anything in it changes."""
+        created = not self.path.exists()
         self.path.mkdir(parents=True, exist_ok=True)
-        self._preexisting = set() if self._created else {p.name for p in self.path.iterdir()}
+        preexisting = set() if created else {p.name for p in self.path.iterdir()}
+        self.lock()
+        self._created, self._preexisting = created, preexisting  # (a run.lock it adds goes with a failure)
 
     def write_config(self, config: dict) -> None:
         write_json(self.path / "config.json", config)
@@ -184,7 +284,7 @@ class RunFolder:
         """Undo a new run that failed before its first step: the folder, or what this run put in it."""
         if self._preexisting is None:
             return
-        self.close_log()
+        self.release()
         if self._created:
             shutil.rmtree(self.path, ignore_errors=True)
             return

@@ -5,8 +5,10 @@ still going; how far it got (its last record, and the fraction of the distance o
 to); which checkpoint a resume would start from. Everything is
 read from the files the Runner writes: summary.json (a finished run), run.log (each segment's
 start line and its end: "stopped at ...", "run failed ...", "finished"), series.csv with
-series_units.json, config.json and checkpoints/. A run whose log has no end line after its last
-start is still running, or was killed (the newest checkpoint's age tells which is likelier).
+series_units.json, config.json and checkpoints/. Whether a process is writing the folder now
+comes from its run.lock (scenarios/run_folder.py): held, the run is running (by that pid and
+host); a lock file that nobody holds after a start with no end line means the run was killed or
+its machine lost. Runs from before run.lock existed say "running or killed" there.
 """
 
 from __future__ import annotations
@@ -19,6 +21,8 @@ import time
 from pathlib import Path
 
 from gouge_warp.io.checkpoint import list_checkpoints
+
+from .run_folder import LOCK_NAME, lock_holder
 
 # run.log's lines, as the Runner writes them (scenarios/run_folder.py's format)
 STAMP = re.compile(r"^(\d{4}-\d\d-\d\d \d\d:\d\d:\d\d,\d{3}) (?:INFO|WARNING|ERROR) (.*)$")
@@ -99,10 +103,15 @@ def describe(run_dir: str | Path) -> dict:
         summary = json.loads((run / "summary.json").read_text())
         out.update(state="finished", steps=summary.get("steps"), wall_time_s=summary.get("wall_time_s"),
                    end_reason=summary.get("end_reason"))
+    elif (holder := lock_holder(run)) is not None:
+        # (before a resume's first log line its log still ends with the last segment's stop)
+        out.update(state="running", holder=holder)
     elif end is not None:
         out.update(end)
+    elif not segments:
+        out["state"] = "not started"
     else:
-        out["state"] = "running or killed" if segments else "not started"
+        out["state"] = "killed" if (run / LOCK_NAME).exists() else "running or killed"
     row = _last_row(run / "series.csv")
     units = json.loads((run / "series_units.json").read_text()) if (run / "series_units.json").exists() else {}
     out["last_record"] = {k: (v, units.get(k, "")) for k, v in row.items()} if row else None
@@ -138,6 +147,11 @@ def format_status(s: dict) -> str:
         lines.append(f"  continue with: {s['resume']}")
     elif s["state"] == "failed":
         lines.append(f"  in the chunk after step {s['step']} ({s['at']}); run.log says why")
+    elif s["state"] == "running" and (h := s.get("holder")):
+        lines.append(f"  by pid {h.get('pid', '?')} on {h.get('host', '?')} since {h.get('since', '?')}")
+    elif s["state"] == "killed":
+        lines.append(f"  no process holds the folder and run.log has no end: killed, or its machine lost; "
+                     f"continue from the newest checkpoint with: gouge-warp resume {s['run']}")
     if p := s.get("progress"):
         lines.append(f"  progress: {p['column']} {p['value']:.4g} of {p['target']:.4g} ({p['parameter']}), "
                      f"{100 * p['fraction']:.1f} %")

@@ -25,7 +25,7 @@ from gouge_warp.jsonable import json_text
 from gouge_warp.provenance import code_commit
 
 from .interrupt import StopOnSignal, StopRequest
-from .run_folder import RunFolder
+from .run_folder import RunFolder, refuse_if_busy
 
 
 def steps_per_record(travel: float, speed: float, dt: float) -> int:
@@ -99,6 +99,7 @@ class Runner:
         """Build, run to the end and write every product into the run folder ``out``."""
         self._t_start = time.perf_counter()
         self._check_writers()
+        refuse_if_busy(out)  # (a folder in use is refused before the build, and again by claim)
         self.build()  # any failure here leaves no folder behind
         self.folder = RunFolder(out)
         self.folder.claim()
@@ -115,9 +116,14 @@ class Runner:
         scene = self.scene
         self._t_start = time.perf_counter()
         self._check_writers()
-        ckpt, extra = self.restore_from(out, ckpt_path)
         self.folder = RunFolder(out)  # not claimed: a resumed run never removes files
-        self._open_products(resume=ckpt | {"extra": extra})
+        self.folder.lock()  # (before the build: a folder in use is refused at once)
+        try:
+            ckpt, extra = self.restore_from(out, ckpt_path)
+            self._open_products(resume=ckpt | {"extra": extra})
+        except BaseException:
+            self.folder.release()
+            raise
         scene.log.info("resumed from %s at step %d", ckpt_path.name, int(ckpt["step"]))
         if self._geometry_note:
             scene.log.info(self._geometry_note)
@@ -257,7 +263,7 @@ class Runner:
             self._failed()
             raise
         finally:
-            self.folder.close_log()
+            self.folder.release()
 
     # The loop's pieces, in the order _loop calls them. A batched cohort (scenarios/batch_run.py)
     # calls the same pieces for every world, stepping all worlds' chunks in shared launches.

@@ -40,10 +40,17 @@ def test_stopped_run_moved_elsewhere_names_its_new_folder_and_how_far_it_got(tmp
     assert f"axial_strain {p['value']:.4g} of 0.004 (max_strain), {100 * p['fraction']:.1f} %" in text
 
 
-def test_a_log_without_an_end_line_reads_as_running_or_killed(tmp_path):
+def test_a_log_without_an_end_line_and_a_free_lock_reads_as_killed(tmp_path):
+    """(A held lock reads as running: tests/test_run_lock.py.) A folder of a run from before
+    run.lock existed can only say "running or killed"."""
     run_scene(micro(max_wall_time_s=1e-6), tmp_path / "cut", progress=False)
     log = tmp_path / "cut" / "run.log"
     log.write_text("".join(l for l in log.read_text().splitlines(True) if "stopped at" not in l))
+    s = describe(tmp_path / "cut")
+    assert s["state"] == "killed"
+    assert f"killed, or its machine lost; continue from the newest checkpoint with: gouge-warp resume " \
+           f"{tmp_path / 'cut'}" in format_status(s)
+    (tmp_path / "cut" / "run.lock").unlink()
     assert describe(tmp_path / "cut")["state"] == "running or killed"
 
 
