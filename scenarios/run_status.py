@@ -134,7 +134,55 @@ def describe(run_dir: str | Path) -> dict:
         newest = ckpts[-1]
         out["checkpoint"] = dict(name=newest.name, step=int(newest.stem.split("_")[1]),
                                  age_s=time.time() - newest.stat().st_mtime)
+    if out["state"] != "finished" and "progress" in out and len(ckpts) >= 2:
+        rate = _rate(ckpts[-2], ckpts[-1], run / "series.csv", out["progress"])
+        if rate is not None:
+            out["rate"] = rate
     return out
+
+
+def _checkpoint_clock(path: Path) -> tuple[int, float, int] | None:
+    """(step, the run's wall time so far in s, series rows) a checkpoint was written at, from its
+    attributes alone; None for a checkpoint without them (or unreadable)."""
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as f:
+            extra = json.loads(f.attrs["extra_json"])
+            return int(f.attrs["step"]), float(extra["wall_time_before_s"]), int(extra["series_rows"])
+    except (OSError, KeyError, ValueError):
+        return None
+
+
+def _rate(older: Path, newer: Path, series: Path, progress: dict) -> dict | None:
+    """How fast the run went between its two newest checkpoints, in steps and in progress per
+    second of its own wall time (the segments' time, not the calendar's: a stopped run's pause
+    does not count; a segment's build does), and, at that rate, the wall time its target is away. None when the two
+    cannot tell (the same wall time, or rows the series lacks)."""
+    a, b = _checkpoint_clock(older), _checkpoint_clock(newer)
+    if a is None or b is None or b[1] <= a[1] or b[0] <= a[0]:
+        return None
+    with open(series, newline="") as f:
+        rows = list(csv.DictReader(f))
+    if not (0 < a[2] <= len(rows) and 0 < b[2] <= len(rows)):
+        return None
+    try:
+        pa, pb = (float(rows[n - 1][progress["column"]]) for n in (a[2], b[2]))
+    except (KeyError, ValueError):
+        return None
+    wall = b[1] - a[1]
+    out = dict(between_steps=[a[0], b[0]], steps_per_s=(b[0] - a[0]) / wall, progress_per_s=(pb - pa) / wall)
+    if pb > pa:  # (no progress between them: an earlier phase, no estimate)
+        out["remaining_wall_s"] = (progress["target"] - progress["value"]) / out["progress_per_s"]
+    return out
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
 
 
 def format_status(s: dict) -> str:
@@ -155,6 +203,12 @@ def format_status(s: dict) -> str:
     if p := s.get("progress"):
         lines.append(f"  progress: {p['column']} {p['value']:.4g} of {p['target']:.4g} ({p['parameter']}), "
                      f"{100 * p['fraction']:.1f} %")
+    if r := s.get("rate"):
+        line = (f"  rate: {r['steps_per_s']:.4g} steps/s of run time between the checkpoints at steps "
+                f"{r['between_steps'][0]} and {r['between_steps'][1]}")
+        if "remaining_wall_s" in r:
+            line += f"; at that rate the target is {_duration(r['remaining_wall_s'])} of run time away"
+        lines.append(line)
     if c := s.get("checkpoint"):
         lines.append(f"  newest checkpoint: {c['name']} (step {c['step']}, written {c['age_s'] / 60:.0f} min ago)")
     lines.append(f"  segments: {s['segments']}")

@@ -1,13 +1,16 @@
 """`gouge-warp status`: a run folder read back as finished, stopped, running or killed."""
 
+import json
 import shutil
 
+import h5py
 import pytest
 
 from gouge_warp.cli import main
+from gouge_warp.io.checkpoint import list_checkpoints
 from gouge_warp.scenarios.brazilian import BrazilianScene
 from gouge_warp.scenarios.run_status import describe, format_status
-from gouge_warp.scenarios.runner import run_scene
+from gouge_warp.scenarios.runner import resume_run, run_scene
 
 MICRO = dict(disc_diameter=60e-6, subgrain_size=10e-6, platen_velocity=1.0, max_strain=0.004, record_strain=1e-4,
              snapshot_every=10, device="cpu", vtk=False)
@@ -57,3 +60,25 @@ def test_a_log_without_an_end_line_and_a_free_lock_reads_as_killed(tmp_path):
 def test_status_of_a_folder_that_is_not_a_run(tmp_path, capsys):
     assert main(["status", str(tmp_path)]) == 2
     assert "not a run folder (no config.json)" in capsys.readouterr().err
+
+
+
+def test_rate_between_the_two_newest_checkpoints_foretells_the_rest_of_the_run(tmp_path):
+    """Stopped twice by the step limit (a checkpoint each), the status gives the run's speed
+    between the two and the run time to its target at that speed; resumed to the end, the run
+    takes about that long (the micro disc's strain grows linearly in steps; each segment's run
+    time includes its build, which the estimate counts in its rate: within 1 to 1.4x here, and a
+    loose factor for a shared machine)."""
+    out = tmp_path / "twice"
+    run_scene(micro(max_steps=300), out, progress=False)
+    resume_run(out, progress=False, overrides={"max_steps": 600})
+    s = describe(out)
+    r = s["rate"]
+    assert r["between_steps"] == [300, s["step"]] and 600 <= s["step"] < 1000
+    assert r["steps_per_s"] > 0 and r["progress_per_s"] > 0
+    assert "; at that rate the target is " in format_status(s)
+    with h5py.File(list_checkpoints(out)[-1], "r") as f:  # the run time at the second stop
+        before = json.loads(f.attrs["extra_json"])["wall_time_before_s"]
+    resume_run(out, progress=False, overrides={"max_steps": 10**9})
+    rest = json.loads((out / "summary.json").read_text())["wall_time_s"] - before
+    assert 0.25 < r["remaining_wall_s"] / rest < 4.0
