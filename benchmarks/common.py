@@ -129,24 +129,15 @@ def stage_scene(scene: str, n: int = 1000, preset: str | None = None, device: st
 def restored_run(run_dir: str, device: str = "cpu"):
     """(model, sim, state, control) of the run folder ``run_dir`` at its newest checkpoint, on
     ``device``, built as ``gouge-warp resume`` builds it; nothing is written to the folder."""
-
-    from gouge_warp.config import resolve
     from gouge_warp.io.checkpoint import latest_checkpoint
-    from gouge_warp.scenarios import scene_class
-    from gouge_warp.scenarios.runner import Runner
+    from gouge_warp.scenarios.runner import Runner, scene_from_folder
 
-    run_dir = Path(run_dir)
     ckpt = latest_checkpoint(run_dir)
     if ckpt is None:
         raise SystemExit(f"{run_dir}: no valid checkpoint to start from")
-    saved = json.loads((run_dir / "config.json").read_text())
-    cls = scene_class(saved["scene"])
-    names = {p.name for p in cls.params()}
-    cfg = resolve(cls.params(), {k: v for k, v in saved.items() if k in names}, None,
-                  {"device": device, "vtk": False})
-    s = cls(cfg)
+    s = scene_from_folder(Path(run_dir), {"device": device, "vtk": False})
     Runner(s, progress=False).restore_from(run_dir, ckpt)
-    print(f"{run_dir}: {saved['scene']} at step {s.steps} ({ckpt.name})", flush=True)
+    print(f"{run_dir}: {s.name} at step {s.steps} ({ckpt.name})", flush=True)
     return s.model, s.sim, s.state, s.control
 
 

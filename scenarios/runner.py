@@ -374,12 +374,24 @@ def run_scene(scene, out: str | Path, progress: bool | None = None) -> dict:
 RESUME_OVERRIDES = ("max_wall_time_s", "max_steps", "checkpoint_every_s", "device")
 
 
-def resume_run(run_dir: Path, progress: bool | None = None, overrides: dict | None = None) -> int:
-    """``gouge-warp resume DIR``: continue a run from its last good checkpoint."""
+def scene_from_folder(run_dir: Path, overrides: dict | None = None):
+    """The scene of the run folder ``run_dir`` as its config.json resolved it (its preset too),
+    with ``overrides`` (name: value) on top; not built."""
     from gouge_warp.config import resolve
-    from gouge_warp.io.checkpoint import latest_checkpoint
 
     from . import scene_class
+
+    saved = json.loads((Path(run_dir) / "config.json").read_text())
+    cls = scene_class(saved["scene"])
+    names = {p.name for p in cls.params()}
+    cfg = resolve(cls.params(), {k: v for k, v in saved.items() if k in names}, None, overrides)
+    cfg["preset"] = saved.get("preset")
+    return cls(cfg)
+
+
+def resume_run(run_dir: Path, progress: bool | None = None, overrides: dict | None = None) -> int:
+    """``gouge-warp resume DIR``: continue a run from its last good checkpoint."""
+    from gouge_warp.io.checkpoint import latest_checkpoint
 
     run_dir = Path(run_dir)
     if not (run_dir / "config.json").exists():
@@ -390,14 +402,9 @@ def resume_run(run_dir: Path, progress: bool | None = None, overrides: dict | No
     ckpt = latest_checkpoint(run_dir)
     if ckpt is None:
         raise ValueError(f"{run_dir} has no valid checkpoint to resume from; run it again with gouge-warp run")
-    saved = json.loads((run_dir / "config.json").read_text())
-    cls = scene_class(saved["scene"])
-    names = {p.name for p in cls.params()}
     bad = sorted(set(overrides or {}) - set(RESUME_OVERRIDES))
     if bad:
         raise ValueError(f"resume can change only {', '.join(RESUME_OVERRIDES)}; not {', '.join(bad)}")
-    cfg = resolve(cls.params(), {k: v for k, v in saved.items() if k in names}, None, overrides)
-    cfg["preset"] = saved.get("preset")
-    summary = Runner(cls(cfg), progress).resume(run_dir, ckpt)
+    summary = Runner(scene_from_folder(run_dir, overrides), progress).resume(run_dir, ckpt)
     print(json.dumps({k: v for k, v in summary.items() if not isinstance(v, dict)}, indent=1, default=str))
     return 0
