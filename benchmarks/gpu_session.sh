@@ -15,7 +15,7 @@
 # session: call `stage-runs` (carry .gpu/runs), then CONTINUE="shear" ... gpu_session.sh continue
 # (NEW="brazilian" starts that reference beside it, RUN_TESTS=1 runs the CUDA tests beside both).
 # The batch of a lease (2026-12-18): a1..a5 (a few seconds each), then, carrying .gpu/b,
-#   TP_N="1000 16000 64000 250000" TP_T=150 TP_SAVE=1 COHORT_N=20 ... bench   (the idle GPU first)
+#   TP_N="1000 16000 64000 250000" TP_T=150 TP_SAVE=1 COHORT_N=20 STAGES=1 ... bench   (the idle GPU first)
 #   TP_PLAIN=0 TP_COND=1 TP_GRAPH=64 TP_N_VAR="1000 16000" ... bench         (#14's graph variants)
 #   CONTINUE=shear RUN_TESTS=1 RESTART=1 AGREE=1 TESTS_T=300 REF_WALL=1500 MAIN_END=560 ... continue
 #   ... resume (MAIN_END to what the budget leaves), each ending with the newest checkpoint, which
@@ -229,6 +229,15 @@ case "${1:-main}" in
       [ -n "${TP_COND:-}" ] && throughput_run throughput_cond "--conditional on" "${TP_N_VAR:-$TP_N}"
       # TP_GRAPH=64: the same with 64 steps per captured graph (16 by default)
       [ -n "${TP_GRAPH:-}" ] && throughput_run throughput_graph "--graph-steps $TP_GRAPH" "${TP_N_VAR:-$TP_N}"
+      # STAGES=1: each stage's time on the reference gouge's real state (the committed partial
+      # run's newest checkpoint) and on the quick disc (benchmarks/stage_times.py; #14's profile)
+      if [ -n "${STAGES:-}" ]; then
+        { timeout 120 python3 benchmarks/stage_times.py --run docs/results/shear-reference-partial --device $DEV \
+            --steps 200 --repeats 200
+          timeout 60 python3 benchmarks/stage_times.py --scene brazilian --device $DEV --steps 2000 --repeats 500
+        } > "$LOGS/stages.log" 2>&1
+        echo "stages at $(elapsed) s"; grep "N=" "$LOGS/stages.log"
+      fi
       # COHORT_N=20: a batched Brazilian cohort against one by one (benchmarks/cohort.py)
       if [ -n "${COHORT_N:-}" ]; then
         timeout ${COHORT_T:-150} python3 benchmarks/cohort.py --scene brazilian --preset tiny --n-worlds $COHORT_N \
