@@ -25,6 +25,7 @@ import os
 import platform
 import shutil
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -168,7 +169,14 @@ class RunFolder:
             return
         f = open(self.path / LOCK_NAME, "a+")
         try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            for attempt in range(3):  # (lock_holder's probe holds it for an instant: try again)
+                try:
+                    fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                    break
+                except BlockingIOError:
+                    if attempt == 2:
+                        raise
+                    time.sleep(0.1)
         except BlockingIOError:
             f.seek(0)
             try:
