@@ -39,9 +39,8 @@ def main() -> int:
     ap.add_argument("--cell-capacity", type=int, default=None, help="the packing's segments per grid cell "
                     "(default: the model's own choice)")
     args = ap.parse_args()
-    if args.run is not None:
-        args.scene = Path(args.run).name
-    for n in args.n if args.scene == "packing" else [None]:
+    label = args.scene if args.run is None else Path(args.run).name
+    for n in args.n if args.scene == "packing" and args.run is None else [None]:
         model, sim, state, control = stage_scene(args.scene, n, args.preset, args.device, args.cell_capacity,
                                                  args.run)
         n = model.n_bodies if n is None else n
@@ -56,7 +55,7 @@ def main() -> int:
             wp.synchronize_device(model.device)
             times[name] = (time.perf_counter() - t0) / args.repeats
         total = sum(times.values())
-        print(f"{args.scene} N={n}: " + ", ".join(f"{k} {v * 1e3:.3f} ms ({v / n * 1e9:.0f} ns/body)"
+        print(f"{label} N={n}: " + ", ".join(f"{k} {v * 1e3:.3f} ms ({v / n * 1e9:.0f} ns/body)"
                                                    for k, v in times.items())
               + f"; step {total * 1e3:.2f} ms, {n / total:.3e} body-steps/s", flush=True)
     return 0

@@ -70,15 +70,20 @@ def lock_holder(path: str | Path) -> dict | None:
         try:
             fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            f.seek(0)
-            try:
-                return json.loads(f.read() or "{}")
-            except ValueError:
-                return {}
+            return _holder_of(f)
         except OSError:  # a filesystem without locks: nobody can be said to hold it
             return None
         fcntl.flock(f, fcntl.LOCK_UN)
     return None
+
+
+def _holder_of(f) -> dict:
+    """What an open run.lock says of its holder ({} where it says nothing readable)."""
+    f.seek(0)
+    try:
+        return json.loads(f.read() or "{}")
+    except ValueError:
+        return {}
 
 
 def write_json(path: Path, data: dict) -> None:
@@ -168,28 +173,21 @@ class RunFolder:
         if fcntl is None or self._lock is not None:
             return
         f = open(self.path / LOCK_NAME, "a+")
-        try:
-            for attempt in range(3):  # (lock_holder's probe holds it for an instant: try again)
-                try:
-                    fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-                    break
-                except BlockingIOError:
-                    if attempt == 2:
-                        raise
-                    time.sleep(0.1)
-        except BlockingIOError:
-            f.seek(0)
+        for attempt in range(3):  # (lock_holder's probe holds it for an instant: try again)
             try:
-                who = json.loads(f.read() or "{}")
-            except ValueError:
-                who = {}
-            f.close()
-            raise busy_error(self.path, who) from None
-        except OSError as exc:  # a filesystem without locks (ENOLCK): run, unguarded, and say so
-            logging.getLogger(self.LOGGER).warning("%s: no lock on this filesystem (%s): a second process "
-                                                   "writing this folder would not be refused", self.path, exc)
-            f.close()
-            return
+                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if attempt == 2:
+                    who = _holder_of(f)
+                    f.close()
+                    raise busy_error(self.path, who) from None
+                time.sleep(0.1)
+            except OSError as exc:  # a filesystem without locks (ENOLCK): run, unguarded, and say so
+                logging.getLogger(self.LOGGER).warning("%s: no lock on this filesystem (%s): a second process "
+                                                       "writing this folder would not be refused", self.path, exc)
+                f.close()
+                return
         f.seek(0)
         f.truncate()
         f.write(json.dumps(dict(pid=os.getpid(), host=platform.node(),

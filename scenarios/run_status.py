@@ -168,7 +168,7 @@ def _rate(older: Path, newer: Path, series: Path, progress: dict) -> dict | None
         return None
     try:
         pa, pb = (float(rows[n - 1][progress["column"]]) for n in (a[2], b[2]))
-    except (KeyError, ValueError):
+    except (KeyError, TypeError, ValueError):  # (a row without that column, or cut short)
         return None
     wall = b[1] - a[1]
     out = dict(between_steps=[a[0], b[0]], steps_per_s=(b[0] - a[0]) / wall, progress_per_s=(pb - pa) / wall)

@@ -28,7 +28,7 @@ def micro(**kw):
 
 
 @pytest.fixture
-def holder(tmp_path):
+def holder():
     """Start a process that takes a folder's lock (as a run does) and keeps it until killed."""
     procs = []
 
