@@ -181,8 +181,12 @@ def _local_cluster(n_workers: int, gpus: bool):
     """A LocalCluster of single-threaded worker processes, on loopback only, no dashboard."""
     from dask.distributed import Client, LocalCluster
 
+    # The scheduler starts its HTTP server (health and metrics routes) even without a dashboard,
+    # on port 8787 unless given an address: a second sweep on the same machine then warned that
+    # the port was taken. Port 0 lets the OS pick a free one, on loopback like everything else.
     cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                           dashboard_address=None)
+                           dashboard_address=None,
+                           scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"})
     client = Client(cluster)
     if gpus:
         client.register_worker_callbacks(_pin_worker_gpu)

@@ -514,6 +514,31 @@ def test_a_sweep_on_a_two_worker_dask_cluster_reports_a_failing_case_and_resumes
 
 
 
+def test_two_local_sweep_clusters_at_once_share_no_port():
+    """Two sweeps on one machine: each local cluster's scheduler HTTP server (it starts even
+    without a dashboard) takes a free loopback port of its own, not 8787 for the first and a
+    "Port 8787 is already in use" warning for the second."""
+    import warnings
+
+    from gouge_warp.scenarios.sweep import _local_cluster
+
+    clusters = []
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            for _ in range(2):
+                clusters.append(_local_cluster(1, gpus=False))
+            ports = [cluster.scheduler_info["services"]["dashboard"] for cluster, _ in clusters]
+            addresses = [cluster.scheduler_address for cluster, _ in clusters]
+        finally:
+            for cluster, client in clusters:
+                client.close()
+                cluster.close()
+    assert not [w for w in caught if "already in use" in str(w.message)]
+    assert ports[0] != ports[1]
+    assert all(a.startswith("tcp://127.0.0.1:") for a in addresses)
+
+
 @pytest.mark.parametrize("fraction", [None, 0.25])
 def test_overlap_guard_fraction_is_a_parameter_with_the_scene_default(fraction):
     """overlap_fraction sets the guard (the Brazilian disc's own 0.4 when not given)."""
