@@ -150,6 +150,9 @@ def resolve(params: list[Param], *layers: dict | None) -> Config:
             if key not in table:
                 close = difflib.get_close_matches(key, table, n=3)
                 hint = f"; did you mean {', '.join(close)}?" if close else ""
+                if key == "seeds" and "seed" in table:
+                    # (the cohort issue wrote it as --set seeds=0..19; it is an option of `run`)
+                    hint = "; a cohort of sample seeds is `gouge-warp run SCENE --seeds 0..19`, one seed is seed=N"
                 raise ValueError(f"unknown parameter {key!r}{hint} (valid: {', '.join(sorted(table))})")
             values[key] = value
     checked = {name: table[name].check(v) for name, v in values.items()}
