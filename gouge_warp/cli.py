@@ -7,6 +7,7 @@
     gouge-warp sweep scenarios/studies/brazilian_cohesion.toml --out runs/cohesion
     gouge-warp resume runs/b1
     gouge-warp status runs/b1   (finished, stopped, failed or running; how far; the newest checkpoint)
+    gouge-warp status runs/c    (a sweep's or a cohort's folder: the state of each case)
 """
 
 from __future__ import annotations
@@ -97,9 +98,14 @@ def cmd_resume(args) -> int:
 
 
 def cmd_status(args) -> int:
-    from gouge_warp.scenarios.run_status import describe, format_status
+    from gouge_warp.scenarios.run_status import (describe, describe_sweep, format_status, format_sweep_status,
+                                                 is_sweep_folder)
 
     for d in args.run_dirs:
+        if is_sweep_folder(d):  # a sweep's or a cohort's folder: each case's state
+            s = describe_sweep(d)
+            print(json.dumps(s, indent=1, default=str) if args.json else format_sweep_status(s))
+            continue
         s = describe(d)
         print(json.dumps(s, indent=1) if args.json else format_status(s))
     return 0
@@ -140,7 +146,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
                    help="change a run-control parameter for this segment: max_wall_time_s, checkpoint_every_s")
     s.set_defaults(func=cmd_resume)
-    t = sub.add_parser("status", help="how far a run got: finished, stopped, failed or running, its last record")
+    t = sub.add_parser("status", help="how far a run got: finished, stopped, failed or running, its last record "
+                                              "(of a sweep or cohort folder: each case's state)")
     t.add_argument("run_dirs", nargs="+", metavar="run_dir")
     t.add_argument("--json", action="store_true", help="the same as JSON")
     t.set_defaults(func=cmd_status)

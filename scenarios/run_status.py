@@ -177,6 +177,76 @@ def _rate(older: Path, newer: Path, series: Path, progress: dict) -> dict | None
     return out
 
 
+def is_sweep_folder(path: str | Path) -> bool:
+    """A sweep's or a cohort's folder: its sweep.json, or (a sweep from before sweep.json) case
+    folders with run folders in them, and no config.json of its own."""
+    path = Path(path)
+    if (path / "config.json").exists() or not path.is_dir():
+        return False
+    return (path / "sweep.json").exists() or any(path.glob("case_*/config.json"))
+
+
+def describe_sweep(sweep_dir: str | Path) -> dict:
+    """The state of every case of the sweep (or cohort) in ``sweep_dir``: finished, running,
+    stopped, failed, killed or not started, with the progress of the unfinished ones."""
+    sweep = Path(sweep_dir)
+    manifest = json.loads((sweep / "sweep.json").read_text()) if (sweep / "sweep.json").exists() else {}
+    names = manifest.get("cases") or sorted(p.parent.name for p in sweep.glob("case_*/config.json"))
+    failed_rows = {}
+    if (sweep / "summary.csv").exists():  # (the last collection's verdicts: a failed case says why)
+        with open(sweep / "summary.csv", newline="") as f:
+            failed_rows = {r["case"]: r.get("error", "") for r in csv.DictReader(f) if r.get("status") == "failed"}
+    cases = []
+    for name in names:
+        folder = sweep / name
+        if not (folder / "config.json").exists():
+            case = dict(case=name, state="not started")
+        else:
+            one = describe(folder)
+            case = dict(case=name, state=one["state"])
+            for key in ("progress", "holder", "wall_time_s", "end_reason"):
+                if key in one:
+                    case[key] = one[key]
+        if case["state"] != "finished" and name in failed_rows:
+            case["state"] = "failed"
+            case["error"] = failed_rows[name]
+        cases.append(case)
+    counts: dict = {}
+    for c in cases:
+        counts[c["state"]] = counts.get(c["state"], 0) + 1
+    done = [c["wall_time_s"] for c in cases if c["state"] == "finished" and c.get("wall_time_s") is not None]
+    out = dict(sweep=str(sweep), scene=manifest.get("scene"), title=manifest.get("title"), n_cases=len(cases),
+               planned_known=bool(manifest), counts=counts, cases=cases,
+               table=(sweep / "summary.csv").exists())
+    if done:
+        out["finished_run_time_s"] = dict(total=float(sum(done)), mean=float(sum(done) / len(done)))
+    return out
+
+
+def format_sweep_status(s: dict) -> str:
+    what = f"{s['scene']} " if s.get("scene") else ""
+    lines = [f"{s['sweep']}: {what}sweep of {s['n_cases']} cases"
+             + ("" if s["planned_known"] else " (the case folders found; no sweep.json says how many were planned)")]
+    order = ("finished", "running", "stopped", "failed", "killed", "running or killed", "not started")
+    lines.append("  " + ", ".join(f"{k} {s['counts'][k]}" for k in order if k in s["counts"]))
+    for c in s["cases"]:
+        if c["state"] in ("finished", "not started"):
+            continue
+        line = f"  {c['state']}: {c['case']}"
+        if h := c.get("holder"):
+            line += f" (pid {h.get('pid', '?')} on {h.get('host', '?')})"
+        if p := c.get("progress"):
+            line += f", {p['column']} {p['value']:.4g} of {p['target']:.4g}, {100 * p['fraction']:.1f} %"
+        if c.get("error"):
+            line += f": {c['error']}"
+        lines.append(line)
+    if t := s.get("finished_run_time_s"):
+        lines.append(f"  finished cases' run time: {_duration(t['total'])} in all, {_duration(t['mean'])} each on average")
+    if any(c["state"] in ("stopped", "killed") for c in s["cases"]):
+        lines.append("  running the same sweep again resumes the stopped and killed cases from their checkpoints")
+    return "\n".join(lines)
+
+
 def _duration(seconds: float) -> str:
     if seconds < 120:
         return f"{seconds:.0f} s"

@@ -24,8 +24,11 @@ SLURMCluster on a cluster's nodes). ``workers=0`` runs the cases one after the o
 process. Each case's folder holds ``case.json``, the SHA-256 key of its resolved configuration
 (run-control settings left out): a case whose folder holds a summary.json made from the same key
 is not run again, so an interrupted sweep resumes and a changed study reruns what changed. A case
-that fails is reported in the table while the others finish. The collected table is written as
-summary.csv and summary.h5.
+that stopped at a limit of its own (``max_wall_time_s``, ``max_steps`` in the study's base: a
+sweep on a batch queue's time-limited jobs), or whose process was killed after a checkpoint, is
+resumed from its newest checkpoint when the sweep runs again, if its folder's config.json is the
+same configuration; its row says "stopped" meanwhile. A case that fails is reported in the table
+while the others finish. The collected table is written as summary.csv and summary.h5.
 """
 
 from __future__ import annotations
@@ -112,8 +115,56 @@ def _resolved(scene: str, config: dict):
 
 
 def _fresh(path: Path) -> None:
+    from .run_folder import refuse_if_busy
+
     if path.exists():  # a case that failed or was cut off before, or another configuration: run it whole
+        refuse_if_busy(path)  # (another sweep, or a resume by hand, is writing it now: never delete that)
         shutil.rmtree(path)
+
+
+def folder_key(run_dir: Path, scene: str) -> str | None:
+    """The case key of the run a folder holds, from its config.json (None: no readable run):
+    the same key as case_key of the configuration that made it."""
+    from gouge_warp.scenarios import scene_class
+
+    try:
+        saved = json.loads((run_dir / "config.json").read_text())
+    except (OSError, ValueError):
+        return None
+    names = {p.name for p in scene_class(scene).params()} | {"preset"}
+    return case_key({k: v for k, v in saved.items() if k in names})
+
+
+def _resumable(run_dir: Path, scene: str, config: dict) -> bool:
+    """The folder holds an unfinished run of this very configuration with a checkpoint to go on
+    from (stopped at a limit, or killed after a checkpoint)."""
+    from gouge_warp.io.checkpoint import latest_checkpoint
+
+    if not run_dir.is_dir() or (run_dir / "summary.json").exists():
+        return False
+    if folder_key(run_dir, scene) != case_key(dict(config)):
+        return False
+    return latest_checkpoint(run_dir) is not None
+
+
+def _resume_case(scene: str, cfg, path: Path, quiet: bool) -> dict:
+    """Continue a stopped case from its newest checkpoint, with this sweep's run control."""
+    from gouge_warp.io.checkpoint import latest_checkpoint
+
+    from .runner import RESUME_OVERRIDES, Runner, scene_from_folder
+
+    overrides = {k: cfg[k] for k in RESUME_OVERRIDES if k in cfg}
+    runner = Runner(scene_from_folder(path, overrides), progress=False if quiet else None)
+    return runner.resume(path, latest_checkpoint(path))
+
+
+def _outcome(path: Path, config: dict, summary: dict) -> dict:
+    """A case's result once its run returned: finished, or stopped at a limit (resumable)."""
+    if summary.get("stopped"):
+        return {"status": "stopped",
+                "error": f"stopped at step {summary.get('steps')} (a limit of its own); run the sweep again "
+                         f"to resume it from its checkpoint"}
+    return _mark_done(path, config)
 
 
 def _mark_done(path: Path, config: dict) -> dict:
@@ -131,12 +182,15 @@ def run_case(scene: str, config: dict, run_dir: str, quiet: bool = True) -> dict
 
     cls, cfg = _resolved(scene, config)
     path = Path(run_dir)
-    _fresh(path)
     try:
-        run_scene(cls(cfg), path, progress=False if quiet else None)
+        if _resumable(path, scene, config):
+            summary = _resume_case(scene, cfg, path, quiet)
+        else:
+            _fresh(path)
+            summary = run_scene(cls(cfg), path, progress=False if quiet else None)
     except Exception as exc:  # noqa: BLE001 - one case's failure must not lose the others
         return _failure(exc)
-    return _mark_done(path, config)
+    return _outcome(path, config, summary)
 
 
 def run_case_batch(scene: str, configs: list[dict], run_dirs: list[str], quiet: bool = True) -> list[dict]:
@@ -148,14 +202,19 @@ def run_case_batch(scene: str, configs: list[dict], run_dirs: list[str], quiet: 
     results: list = [None] * len(configs)
     scenes, folders, index = [], [], []
     for k, (config, run_dir) in enumerate(zip(configs, run_dirs)):
+        path = Path(run_dir)
+        if _resumable(path, scene, config):  # (a stopped member goes on alone from its checkpoint)
+            results[k] = run_case(scene, config, run_dir, quiet=quiet)
+            continue
         try:
             cls, cfg = _resolved(scene, config)
             scenes.append(cls(cfg))
+            _fresh(path)
         except Exception as exc:  # noqa: BLE001
+            if len(scenes) > len(folders):
+                scenes.pop()
             results[k] = _failure(exc)
             continue
-        path = Path(run_dir)
-        _fresh(path)
         folders.append(path)
         index.append(k)
     if scenes:
@@ -164,7 +223,7 @@ def run_case_batch(scene: str, configs: list[dict], run_dirs: list[str], quiet: 
         except Exception as exc:  # noqa: BLE001 - the batch could not be built: every member failed
             outcome = [exc] * len(scenes)
         for k, path, r in zip(index, folders, outcome):
-            results[k] = _failure(r) if isinstance(r, BaseException) else _mark_done(path, configs[k])
+            results[k] = _failure(r) if isinstance(r, BaseException) else _outcome(path, configs[k], r)
     return results
 
 
@@ -335,7 +394,8 @@ def cohort_stats(rows: list[dict]) -> dict:
         stats[key] = dict(n=int(len(v)), mean=float(v.mean()), std=std, sem=std / math.sqrt(len(v)),
                           min=float(v.min()), max=float(v.max()))
     return dict(n_members=len(rows), n_finished=len(done), members=[int(r["seed"]) for r in done],
-                failed=[int(r["seed"]) for r in rows if r.get("status") != "ok"], values=stats)
+                failed=[int(r["seed"]) for r in rows if r.get("status") not in ("ok", "stopped")],
+                stopped=[int(r["seed"]) for r in rows if r.get("status") == "stopped"], values=stats)
 
 
 # the curve a cohort's members are averaged along: (x column, y columns, rows kept)
@@ -436,6 +496,7 @@ def run_study(study: dict, out: Path, device: str | None = None, quiet: bool = F
     configs = [configure(case) for case in all_cases]  # validate every case before running any
     out.mkdir(parents=True, exist_ok=True)
     folders = [out / f"case_{i:03d}_{case_name(case, names)}" for i, case in enumerate(all_cases)]
+    write_manifest(out, study, [f.name for f in folders])
     keys = [case_key(dict(c)) for c in configs]
     todo = [i for i in range(len(all_cases)) if not _finished(folders[i], keys[i])]
     if collect_only:
@@ -443,24 +504,34 @@ def run_study(study: dict, out: Path, device: str | None = None, quiet: bool = F
               f"{len(todo)} are listed as not run", flush=True)
     skipped = set(todo) if collect_only else set()
     todo = [] if collect_only else todo
+    resumed = {i for i in todo if _resumable(folders[i], study["scene"], dict(configs[i]))}
     for i in todo:
-        if folders[i].exists():
+        if i in resumed:
+            print(f"  {folders[i].name}: an unfinished run of this configuration: resuming it from its newest "
+                  f"checkpoint", flush=True)
+        elif folders[i].exists():
             print(f"  {folders[i].name}: no finished run of this configuration: running it again from the start",
                   flush=True)
     if not collect_only:
-        print(f"{len(all_cases) - len(todo)} of {len(all_cases)} cases already finished; running {len(todo)}",
-              flush=True)
+        print(f"{len(all_cases) - len(todo)} of {len(all_cases)} cases already finished; running {len(todo)}"
+              + (f" ({len(resumed)} resumed)" if resumed else ""), flush=True)
     run_device = resolve_device(configs[0]["device"]) if configs else "cpu"
     results = dict(zip(todo, _execute([(study["scene"], dict(configs[i]), str(folders[i])) for i in todo],
                                       workers, scheduler, run_device, quiet, batch)))
     rows = []
-    failed = []
+    failed, stopped = [], []
     for i, case in enumerate(all_cases):
         run_dir = folders[i]
         if i in skipped:
             rows.append({"case": run_dir.name} | {n: case[n] for n in names} | {"status": "not run"})
             continue
         result = results.get(i, {"status": "ok"})
+        if result["status"] == "stopped":
+            print(f"  {run_dir.name}: {result['error']}", flush=True)
+            stopped.append(run_dir.name)
+            rows.append({"case": run_dir.name} | {n: case[n] for n in names} | {"status": "stopped",
+                                                                                 "error": result["error"]})
+            continue
         if result["status"] != "ok":
             print(f"  {run_dir.name} failed (its folder keeps run.log and the series so far): {result['error']}",
                   flush=True)
@@ -486,7 +557,24 @@ def run_study(study: dict, out: Path, device: str | None = None, quiet: bool = F
     print(f"summary table: {table}")
     if failed:
         print(f"{len(failed)} of {len(rows)} cases failed: {', '.join(failed)} (see their run.log)")
+    if stopped:
+        print(f"{len(stopped)} of {len(rows)} cases stopped at a limit before their end: run the same sweep "
+              f"again to resume them")
     return table
+
+
+MANIFEST = "sweep.json"  # the cases a sweep folder is to hold, written before any runs
+
+
+def write_manifest(out: Path, study: dict, case_folders: list[str]) -> None:
+    """sweep.json: the study and its case folders, so `gouge-warp status` can tell the cases not
+    yet started from those that never will be (written whole or not at all)."""
+    from gouge_warp.io.atomic import atomic_path
+    from gouge_warp.jsonable import json_text
+
+    with atomic_path(out / MANIFEST) as tmp:
+        Path(tmp).write_text(json_text(dict(scene=study["scene"], title=study.get("title", ""), study=study,
+                                            cases=case_folders)))
 
 
 def write_table_h5(path: Path, rows: list[dict], columns: list[str]) -> None:

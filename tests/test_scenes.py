@@ -514,6 +514,98 @@ def test_a_sweep_on_a_two_worker_dask_cluster_reports_a_failing_case_and_resumes
 
 
 
+MICRO_BRAZILIAN_STUDY = '''scene = "brazilian"
+preset = "quick"
+title = "micro discs"
+plot = { x = "seed", y = ["diametral_strength_pa"] }
+[base]
+disc_diameter = 60e-6
+subgrain_size = 10e-6
+platen_velocity = 1.0
+max_strain = 0.004
+record_strain = 1e-4
+snapshot_every = 0
+vtk = false
+LIMIT
+[vary]
+seed = [0, 1]
+'''
+
+
+@pytest.mark.parametrize("batch", [None, 2])
+def test_a_sweep_whose_cases_stop_at_their_wall_time_limit_resumes_them(tmp_path, capsys, batch):
+    """A study whose base sets max_wall_time_s (a sweep on time-limited batch jobs): every case
+    stops at its limit; the table says "stopped" (it used to end in a FileNotFoundError for the
+    missing summary.json, with no table) and the exit code is 1. Run again without the limit
+    (run control is not part of a case's key), each case resumes from its checkpoint and ends
+    exactly as in a sweep that never stopped, one by one and batched alike."""
+    import csv
+    import shutil
+
+    from gouge_warp.cli import main
+    from gouge_warp.scenarios.run_status import describe_sweep, format_sweep_status
+
+    cut = tmp_path / "cut.toml"
+    cut.write_text(MICRO_BRAZILIAN_STUDY.replace("LIMIT", "max_wall_time_s = 1e-6"))
+    whole = tmp_path / "whole.toml"
+    whole.write_text(MICRO_BRAZILIAN_STUDY.replace("LIMIT", ""))
+    out = tmp_path / "out"
+    argv = ["--device", "cpu", "--quiet", "--workers", "0"] + ([] if batch is None else ["--batch", str(batch)])
+    assert main(["sweep", str(cut), "--out", str(out)] + argv) == 1
+    rows = list(csv.DictReader(open(out / "summary.csv")))
+    assert [r["status"] for r in rows] == ["stopped", "stopped"]
+    assert "run the sweep again to resume it" in rows[0]["error"]
+    assert "2 of 2 cases stopped at a limit" in capsys.readouterr().out
+    status = describe_sweep(out)
+    assert status["planned_known"] and status["n_cases"] == 2 and status["counts"] == {"stopped": 2}
+    assert "running the same sweep again resumes" in format_sweep_status(status)
+    assert main(["sweep", str(whole), "--out", str(out)] + argv) == 0
+    assert "running 2 (2 resumed)" in capsys.readouterr().out
+    assert all("resumed from" in (out / r["case"] / "run.log").read_text() for r in rows)
+    resumed = list(csv.DictReader(open(out / "summary.csv")))
+    assert main(["sweep", str(whole), "--out", str(tmp_path / "straight")] + argv) == 0
+    straight = list(csv.DictReader(open(tmp_path / "straight" / "summary.csv")))
+    for a, b in zip(resumed, straight):
+        assert a["status"] == b["status"] == "ok"
+        assert a["diametral_strength_pa"] == b["diametral_strength_pa"]
+        assert a["steps"] == b["steps"]
+    assert describe_sweep(out)["counts"] == {"finished": 2}
+    shutil.rmtree(out / rows[1]["case"])  # (as if the sweep had not got to it yet)
+    assert describe_sweep(out)["counts"] == {"finished": 1, "not started": 1}
+    assert main(["status", str(out)]) == 0
+    assert "sweep of 2 cases\n  finished 1, not started 1" in capsys.readouterr().out
+
+
+def test_a_sweep_never_deletes_a_case_folder_another_process_is_writing(tmp_path):
+    """A case folder held by a live run (another sweep of the same study, or a resume by hand)
+    is neither deleted nor run: its case fails, naming the holder; the folder is untouched."""
+    import csv
+    import subprocess
+    import sys
+    import time
+
+    from gouge_warp.scenarios.sweep import run_sweep
+
+    study = tmp_path / "study.toml"
+    study.write_text(MICRO_BRAZILIAN_STUDY.replace("LIMIT", "").replace("seed = [0, 1]", "seed = [0]"))
+    case = tmp_path / "out" / "case_000_seed=0"
+    case.mkdir(parents=True)
+    (case / "marker").write_text("someone else's run")
+    holder = subprocess.Popen([sys.executable, "-c", (
+        "import sys, time; from gouge_warp.scenarios.run_folder import RunFolder; "
+        f"f = RunFolder({str(case)!r}); f.lock(); print('held', flush=True); time.sleep(60)")],
+        stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        run_sweep(study, tmp_path / "out", device="cpu", quiet=True, workers=0)
+    finally:
+        holder.kill()
+        holder.wait()
+    rows = list(csv.DictReader(open(tmp_path / "out" / "summary.csv")))
+    assert rows[0]["status"] == "failed" and "RunFolderBusyError" in rows[0]["error"]
+    assert (case / "marker").read_text() == "someone else's run"
+
+
 def test_two_local_sweep_clusters_at_once_share_no_port():
     """Two sweeps on one machine: each local cluster's scheduler HTTP server (it starts even
     without a dashboard) takes a free loopback port of its own, not 8787 for the first and a
