@@ -207,7 +207,7 @@ def describe_sweep(sweep_dir: str | Path) -> dict:
             for key in ("progress", "holder", "wall_time_s", "end_reason"):
                 if key in one:
                     case[key] = one[key]
-        if case["state"] != "finished" and name in failed_rows:
+        if case["state"] not in ("finished", "running") and name in failed_rows:  # (a rerun may be on it now)
             case["state"] = "failed"
             case["error"] = failed_rows[name]
         cases.append(case)
@@ -215,7 +215,8 @@ def describe_sweep(sweep_dir: str | Path) -> dict:
     for c in cases:
         counts[c["state"]] = counts.get(c["state"], 0) + 1
     done = [c["wall_time_s"] for c in cases if c["state"] == "finished" and c.get("wall_time_s") is not None]
-    out = dict(sweep=str(sweep), scene=manifest.get("scene"), title=manifest.get("title"), n_cases=len(cases),
+    study = manifest.get("study", {})
+    out = dict(sweep=str(sweep), scene=study.get("scene"), title=study.get("title"), n_cases=len(cases),
                planned_known=bool(manifest), counts=counts, cases=cases,
                table=(sweep / "summary.csv").exists())
     if done:

@@ -573,8 +573,7 @@ def write_manifest(out: Path, study: dict, case_folders: list[str]) -> None:
     from gouge_warp.jsonable import json_text
 
     with atomic_path(out / MANIFEST) as tmp:
-        Path(tmp).write_text(json_text(dict(scene=study["scene"], title=study.get("title", ""), study=study,
-                                            cases=case_folders)))
+        Path(tmp).write_text(json_text(dict(study=study, cases=case_folders)))
 
 
 def write_table_h5(path: Path, rows: list[dict], columns: list[str]) -> None:

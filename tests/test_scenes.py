@@ -573,7 +573,7 @@ def test_a_sweep_whose_cases_stop_at_their_wall_time_limit_resumes_them(tmp_path
     shutil.rmtree(out / rows[1]["case"])  # (as if the sweep had not got to it yet)
     assert describe_sweep(out)["counts"] == {"finished": 1, "not started": 1}
     assert main(["status", str(out)]) == 0
-    assert "sweep of 2 cases\n  finished 1, not started 1" in capsys.readouterr().out
+    assert "brazilian sweep of 2 cases\n  finished 1, not started 1" in capsys.readouterr().out
 
 
 def test_a_sweep_never_deletes_a_case_folder_another_process_is_writing(tmp_path):
@@ -582,7 +582,6 @@ def test_a_sweep_never_deletes_a_case_folder_another_process_is_writing(tmp_path
     import csv
     import subprocess
     import sys
-    import time
 
     from gouge_warp.scenarios.sweep import run_sweep
 
@@ -592,7 +591,7 @@ def test_a_sweep_never_deletes_a_case_folder_another_process_is_writing(tmp_path
     case.mkdir(parents=True)
     (case / "marker").write_text("someone else's run")
     holder = subprocess.Popen([sys.executable, "-c", (
-        "import sys, time; from gouge_warp.scenarios.run_folder import RunFolder; "
+        "import time; from gouge_warp.scenarios.run_folder import RunFolder; "
         f"f = RunFolder({str(case)!r}); f.lock(); print('held', flush=True); time.sleep(60)")],
         stdout=subprocess.PIPE, text=True)
     try:
