@@ -1,10 +1,11 @@
-"""Command line: ``gouge-warp run | resume | status | sample | sweep``.
+"""Command line: ``gouge-warp run | resume | status | sample | sweep | merge``.
 
     gouge-warp run brazilian --out runs/b1 [--preset quick] [--config FILE] [--set k_n=4.2e15 ...]
     gouge-warp run brazilian --seeds 0..19 --out runs/cohort   (a cohort: one run per sample seed)
     gouge-warp run brazilian --seeds 0..19 --batch 20 --out runs/cohort   (the same, stepped as one batch)
     gouge-warp sample brazilian --seed 3 --out samples/b3
     gouge-warp sweep scenarios/studies/brazilian_cohesion.toml --out runs/cohesion
+    gouge-warp merge scenarios/studies/brazilian_size_cohort.toml runs/c runs/c-more --out runs/c-all
     gouge-warp resume runs/b1
     gouge-warp status runs/b1   (finished, stopped, failed or running; how far; the newest checkpoint)
     gouge-warp status runs/c    (a sweep's or a cohort's folder: the state of each case)
@@ -120,6 +121,14 @@ def cmd_sweep(args) -> int:
     return _exit_code(table)
 
 
+def cmd_merge(args) -> int:
+    from gouge_warp.scenarios.sweep_merge import merge
+
+    table = merge(Path(args.file), [Path(s) for s in args.sources], Path(args.out))
+    print(f"summary table: {table}")
+    return 0
+
+
 BATCH_HELP = ("cases stepped together as the worlds of one batch (one launch per stage for all; each member's results "
               "are those of its single run). Default: 1 on the CPU, on a GPU the cases shared evenly over the workers")
 
@@ -166,6 +175,12 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="run on an existing Dask cluster (e.g. tcp://host:8786) instead of a local one")
     w.set_defaults(func=cmd_sweep)
+    g = sub.add_parser("merge", help="one table and its plots from the tables of several sweeps of one study "
+                       "(a cohort grown by later seeds); a case in two sources is refused")
+    g.add_argument("file", help="the study file whose plot settings and varied parameters the merged table uses")
+    g.add_argument("sources", nargs="+", metavar="source", help="a sweep's --out folder, or its summary.csv")
+    g.add_argument("--out", required=True, help="folder for the merged products (may be one of the sources)")
+    g.set_defaults(func=cmd_merge)
     try:
         from gouge_warp.geometry import cli_sample
 

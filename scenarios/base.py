@@ -120,6 +120,16 @@ class Scene:
     def progress_fraction(self) -> float:
         return 0.0
 
+    @classmethod
+    def progress_target(cls, config: dict, series: Path) -> tuple[float, str] | None:
+        """For `gouge-warp status` (nothing stepped): the value of ``progress_column``'s series
+        column the run in a folder ends at, as far as its config and its records (``series``,
+        its series.csv) tell, and a note saying what else may end it sooner ("" for none). None
+        for a scene without a progress column. By default the parameter it runs to."""
+        if not cls.progress_column or not config.get(cls.progress_column[1]):
+            return None
+        return float(config[cls.progress_column[1]]), ""
+
     # -- phases ---------------------------------------------------------------------------------------
     def current_phase(self) -> Phase | None:
         return next((p for p in self.phases if p.name == self.phase), None) if self.phases else None

@@ -256,6 +256,39 @@ class BrazilianScene(Scene):
     def progress_text(self) -> str:
         return f"strain {self.strain:.2e} sigma_eq {self.sigma / 1e6:.1f} MPa"
 
+    @classmethod
+    def progress_target(cls, config: dict, series: Path) -> tuple[float, str] | None:
+        """max_strain is only where loading stops if the disc never fails; most discs end
+        post_failure_strain past their peak. The records tell whether it failed (the same test
+        as measure() and the loading phase's end, on the recorded values), and so where it ends."""
+        target = super().progress_target(config, series)
+        if target is None or not series.exists():
+            return target
+        import csv
+
+        drop, after = config.get("failure_drop"), config.get("post_failure_strain")
+        if drop is None or after is None:
+            return target
+        peak = peak_strain = 0.0
+        failure = None
+        with open(series, newline="") as f:
+            for row in csv.DictReader(f):
+                try:
+                    sigma, strain = float(row["sigma_eq"]), float(row["axial_strain"])
+                except (KeyError, TypeError, ValueError):  # (a row cut short by a running writer)
+                    break
+                if sigma > peak:
+                    peak, peak_strain = sigma, strain
+                if sigma < (1.0 - drop) * peak:
+                    failure = strain
+                    break
+        if failure is None:
+            return target[0], (f"or sooner: a disc that fails (sigma_eq {100 * drop:.0f} % below its peak) "
+                               f"stops post_failure_strain = {after:g} past its peak's strain")
+        end = min(target[0], peak_strain * (1.0 + after))
+        return end, (f"failed at axial_strain {failure:.4g} (peak {peak / 1e6:.1f} MPa at {peak_strain:.4g}); "
+                     f"ends at post_failure_strain = {after:g} past the peak's strain, or sooner once unloaded")
+
     # -- products -------------------------------------------------------------------------------
     def summary(self, series: SeriesWriter) -> dict:
         strain, sigma = series.array("axial_strain"), series.array("sigma_eq")

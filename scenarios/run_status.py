@@ -118,16 +118,21 @@ def describe(run_dir: str | Path) -> dict:
     try:
         from gouge_warp.scenarios import scene_class
 
-        column = scene_class(out["scene"]).progress_column
+        scene = scene_class(out["scene"])
+        column = scene.progress_column
     except (ImportError, ValueError):
-        column = None
+        scene = column = None
     if (run / "series.csv").exists():
         out["last_record_age_s"] = time.time() - (run / "series.csv").stat().st_mtime
     if out["state"] != "finished" and column and row and column[0] in row and config.get(column[1]):
         try:
-            out["progress"] = dict(column=column[0], value=float(row[column[0]]), target=float(config[column[1]]),
-                                   parameter=column[1], fraction=float(row[column[0]]) / float(config[column[1]]))
-        except ValueError:
+            target, note = scene.progress_target(config, run / "series.csv")
+            value = float(row[column[0]])
+            # (of: what the target is, the parameter itself or the end the records foretell)
+            of = column[1] if target == float(config[column[1]]) else "its end"
+            out["progress"] = dict(column=column[0], value=value, target=target, parameter=column[1], of=of,
+                                   fraction=value / target, note=note)
+        except (TypeError, ValueError):
             pass
     ckpts = list_checkpoints(run)
     if ckpts:
@@ -237,7 +242,8 @@ def format_sweep_status(s: dict) -> str:
         if h := c.get("holder"):
             line += f" (pid {h.get('pid', '?')} on {h.get('host', '?')})"
         if p := c.get("progress"):
-            line += f", {p['column']} {p['value']:.4g} of {p['target']:.4g}, {100 * p['fraction']:.1f} %"
+            line += (f", {p['column']} {p['value']:.4g} of {p['target']:.4g} ({p.get('of', p['parameter'])}"
+                     + (" or sooner" if p.get("note", "").startswith("or sooner") else "") + f"), {100 * p['fraction']:.1f} %")
         if c.get("error"):
             line += f": {c['error']}"
         lines.append(line)
@@ -272,8 +278,8 @@ def format_status(s: dict) -> str:
         lines.append(f"  no process holds the folder and run.log has no end: killed, or its machine lost; "
                      f"continue from the newest checkpoint with: gouge-warp resume {s['run']}")
     if p := s.get("progress"):
-        lines.append(f"  progress: {p['column']} {p['value']:.4g} of {p['target']:.4g} ({p['parameter']}), "
-                     f"{100 * p['fraction']:.1f} %")
+        lines.append(f"  progress: {p['column']} {p['value']:.4g} of {p['target']:.4g} ({p.get('of', p['parameter'])}), "
+                     f"{100 * p['fraction']:.1f} %" + (f"; {p['note']}" if p.get("note") else ""))
     if r := s.get("rate"):
         line = (f"  rate: {r['steps_per_s']:.4g} steps/s of run time between the checkpoints at steps "
                 f"{r['between_steps'][0]} and {r['between_steps'][1]}")

@@ -544,10 +544,7 @@ def run_study(study: dict, out: Path, device: str | None = None, quiet: bool = F
             k: v for k, v in summary.items() if not isinstance(v, (dict, list))})
     table = out / "summary.csv"
     columns = list(dict.fromkeys(k for r in rows for k in r))
-    with open(table, "w", newline="") as f:
-        w = csv.DictWriter(f, columns)
-        w.writeheader()
-        w.writerows(rows)
+    write_table_csv(table, rows, columns)
     write_table_h5(out / "summary.h5", rows, columns)
     done = [r for r in rows if r["status"] == "ok"]
     if done:
@@ -574,6 +571,18 @@ def write_manifest(out: Path, study: dict, case_folders: list[str]) -> None:
 
     with atomic_path(out / MANIFEST) as tmp:
         Path(tmp).write_text(json_text(dict(study=study, cases=case_folders)))
+
+
+def write_table_csv(path: Path, rows: list[dict], columns: list[str]) -> None:
+    """The summary table as CSV (a missing value or None: an empty cell), written whole or not at
+    all: a sweep killed while writing it leaves the last table."""
+    from gouge_warp.io.atomic import atomic_path
+
+    with atomic_path(path) as tmp:
+        with open(tmp, "w", newline="") as f:
+            w = csv.DictWriter(f, columns)
+            w.writeheader()
+            w.writerows(rows)
 
 
 def write_table_h5(path: Path, rows: list[dict], columns: list[str]) -> None:
@@ -700,8 +709,17 @@ def _plot_cohort(study: dict, rows: list[dict], out: Path) -> None:
     stats = []
     for rv in np.unique(ratio):
         s = strength[ratio == rv]
-        stats.append(dict(size_ratio=float(rv), n=int(len(s)), mean_pa=float(s.mean()),
-                          std_pa=float(s.std(ddof=1)) if len(s) > 1 else float("nan")))
+        std = float(s.std(ddof=1)) if len(s) > 1 else float("nan")
+        entry = dict(size_ratio=float(rv), n=int(len(s)), mean_pa=float(s.mean()), std_pa=std,
+                     sem_fraction=std / math.sqrt(len(s)) / float(s.mean()), min_pa=float(s.min()),
+                     max_pa=float(s.max()))
+        # what else goes with the size (docs/brazilian.md): the stiffness and the failure strain
+        for key in ("young_modulus_pa", "first_failure_strain"):
+            v = np.array([float(r[key]) if r.get(key) not in (None, "") else np.nan
+                          for r, rr in zip(rows, ratio) if rr == rv])
+            if np.isfinite(v).any():
+                entry[f"mean_{key}"] = float(np.nanmean(v))
+        stats.append(entry)
     (out / "cohort.json").write_text(json.dumps(dict(weibull=fit, by_size=stats), indent=1) + "\n")
     fig, ax = plt.subplots(figsize=(5, 4), dpi=120)
     ax.loglog(ratio, strength / 1e6, "o", alpha=0.5, label="realisations")

@@ -82,3 +82,25 @@ def test_rate_between_the_two_newest_checkpoints_foretells_the_rest_of_the_run(t
     resume_run(out, progress=False, overrides={"max_steps": 10**9})
     rest = json.loads((out / "summary.json").read_text())["wall_time_s"] - before
     assert 0.25 < r["remaining_wall_s"] / rest < 4.0
+
+
+def test_a_disc_past_its_failure_shows_progress_to_where_it_will_end(tmp_path):
+    """A Brazilian disc stops post_failure_strain past its peak, mostly long before max_strain:
+    before failure the status says max_strain "or sooner"; after it, the target is the strain
+    the run then ends at, read from the records alone: the resumed run's last record is the
+    first one past it."""
+    out = tmp_path / "disc"
+    run_scene(micro(max_strain=0.04, max_steps=1000), out, progress=False)
+    p = describe(out)["progress"]
+    assert p["target"] == pytest.approx(0.04) and p["of"] == "max_strain" and "or sooner" in p["note"]
+    resume_run(out, progress=False, overrides={"max_steps": 6000})
+    s = describe(out)
+    p = s["progress"]
+    assert s["state"] == "stopped" and p["of"] == "its end" and p["note"].startswith("failed at axial_strain")
+    assert 0.5 < p["fraction"] < 1 and p["target"] < 0.04
+    assert f"of {p['target']:.4g} (its end), {100 * p['fraction']:.1f} %; failed at" in format_status(s)
+    resume_run(out, progress=False, overrides={"max_steps": 10**9})
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["end_reason"] == "post_failure_strain"
+    last = float(describe(out)["last_record"]["axial_strain"][0])
+    assert p["target"] <= last < p["target"] + 1.01 * MICRO["record_strain"]  # (the first record past it)
