@@ -13,7 +13,9 @@ What is refused, because it would bias the statistics silently:
 * a source whose table lacks one of the study's varied parameters: rows that cannot be told
   apart.
 Rows that did not finish (failed, stopped, not run) stay in the table with their status and are
-left out of the plots and fits, as in a sweep. Nothing is run or read besides the tables.
+left out of the plots and fits, as in a sweep. Nothing is run; besides the tables, only an
+oedometer study's figures read each case's series.csv, in the case folders beside each source's
+table (left out, saying so, where those folders are not there).
 """
 
 from __future__ import annotations
@@ -24,7 +26,8 @@ from pathlib import Path
 from gouge_warp.io.atomic import atomic_path
 from gouge_warp.jsonable import json_text
 
-from .sweep import load_study, plot_oedometer_study, plot_study, write_table_csv, write_table_h5
+from .study_plots import plot_oedometer_study, plot_study
+from .sweep import load_study, write_table_csv, write_table_h5
 
 MERGE_RECORD = "merged_from.json"  # which tables the merged one holds, and how many rows of each
 
@@ -62,9 +65,10 @@ def merge(study_path: Path, sources: list[Path], out: Path) -> Path:
     names = list(study["vary"])
     if not sources:
         raise ValueError("merge: name at least one source (a sweep's --out folder or its summary.csv)")
-    rows, record, seen = [], [], {}
+    rows, record, seen, case_dirs = [], [], {}, {}
     for source in sources:
         part = read_rows(source)
+        folder = source if source.is_dir() else source.parent  # (where its case folders are)
         columns = set(part[0]) if part else set()
         missing = [n for n in names if n not in columns]
         if part and missing:
@@ -77,6 +81,7 @@ def merge(study_path: Path, sources: list[Path], out: Path) -> Path:
                 raise ValueError(f"merge: the case {case} is in {seen[key]!r} and in {str(source)!r}; a "
                                  f"realisation counted twice would bias the statistics (leave one source out)")
             seen[key] = str(source)
+            case_dirs[str(row.get("case"))] = folder / str(row.get("case"))
         rows += part
         record.append(dict(source=str(source), rows=len(part), finished=sum(r.get("status") == "ok" for r in part)))
     out.mkdir(parents=True, exist_ok=True)
@@ -88,7 +93,13 @@ def merge(study_path: Path, sources: list[Path], out: Path) -> Path:
     if done:
         plot_study(study, done, out)
         if study["scene"] == "oedometer":
-            plot_oedometer_study(study, done, out)
+            # (its figures read each case's series: drawn only where every case folder is at hand)
+            missing = [r["case"] for r in done if not (case_dirs[str(r["case"])] / "series.csv").is_file()]
+            if missing:
+                print(f"merge: no study_strains/study_curves figures: {len(missing)} case folders are not beside "
+                      f"their tables (e.g. {missing[0]})")
+            else:
+                plot_oedometer_study(study, done, out, case_dirs)
     with atomic_path(out / MERGE_RECORD) as tmp:
         Path(tmp).write_text(json_text(dict(study=str(study_path), sources=record, rows=len(rows),
                                             finished=len(done))))

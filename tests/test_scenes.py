@@ -324,6 +324,12 @@ def test_oedometer_sweep_table_and_plots(tmp_path):
         assert (tmp_path / "out" / name).exists(), name
     fixed = list(csv.DictReader(open(tmp_path / "out" / "study_strains.csv")))
     assert len(fixed) == 2 and all(float(r["stress_at_0.005_pa"]) > 0 for r in fixed)
+    # merged elsewhere (`gouge-warp merge`), the figures read the cases in the sweep's folder
+    from gouge_warp.scenarios.sweep_merge import merge
+
+    merge(study, [tmp_path / "out"], tmp_path / "merged")
+    for name in ("summary.csv", "study_strains.csv", "study_curves.png"):
+        assert (tmp_path / "merged" / name).read_bytes() == (tmp_path / "out" / name).read_bytes(), name
 
 
 def test_a_failed_sweep_case_is_recorded_and_the_others_run(tmp_path, monkeypatch):
