@@ -121,14 +121,16 @@ class Scene:
         return 0.0
 
     @classmethod
-    def progress_target(cls, config: dict, series: Path) -> tuple[float, str] | None:
-        """For `gouge-warp status` (nothing stepped): the value of ``progress_column``'s series
-        column the run in a folder ends at, as far as its config and its records (``series``,
-        its series.csv) tell, and a note saying what else may end it sooner ("" for none). None
-        for a scene without a progress column. By default the parameter it runs to."""
+    def progress_target(cls, config: dict, series: Path) -> dict | None:
+        """For `gouge-warp status` (nothing stepped): where the run in a folder ends, as far as
+        its config and its records (``series``, its series.csv) tell: ``target`` (the value of
+        ``progress_column``'s series column), ``of`` (what that is: the parameter's name, or "its
+        end" when the records foretell another), ``sooner`` (whether something else may end the run
+        before it) and ``note`` (what, "" for nothing). None for a scene without a progress column.
+        By default the parameter it runs to."""
         if not cls.progress_column or not config.get(cls.progress_column[1]):
             return None
-        return float(config[cls.progress_column[1]]), ""
+        return dict(target=float(config[cls.progress_column[1]]), of=cls.progress_column[1], sooner=False, note="")
 
     # -- phases ---------------------------------------------------------------------------------------
     def current_phase(self) -> Phase | None:

@@ -27,6 +27,16 @@ from gouge_warp.analysis import young_modulus_hondros
 from gouge_warp.config import Param
 
 from .base import Observable, Phase, Scene
+
+
+def has_failed(sigma: float, peak: float, failure_drop: float) -> bool:
+    """Failure: the stress (Pa) more than failure_drop below its running peak (Pa)."""
+    return sigma < (1.0 - failure_drop) * peak
+
+
+def post_failure_end(peak_strain: float, post_failure_strain: float) -> float:
+    """The axial strain a failed disc is loaded to: post_failure_strain past its peak's strain."""
+    return peak_strain * (1.0 + post_failure_strain)
 from .building import add_sample_bodies, box
 from .run_folder import SeriesWriter
 
@@ -80,7 +90,7 @@ class BrazilianScene(Scene):
     # failure_drop below its running peak
     phases = (
         Phase("loading", "the platens close, each at platen_velocity",
-              ends=lambda s: s.sigma < (1.0 - s.config["failure_drop"]) * s.peak),
+              ends=lambda s: has_failed(s.sigma, s.peak, s.config["failure_drop"])),
         Phase("post_failure", "the platens go on closing, to post_failure_strain past the failure strain",
               enter=lambda s: s._mark_failure()),
     )
@@ -242,7 +252,7 @@ class BrazilianScene(Scene):
     def end_reason(self) -> str | None:
         """Why the run ends now ("post_failure_strain", "unloaded", "max_strain"), None while it goes on."""
         c = self.config
-        if self.failed and self.strain >= self.peak_strain * (1.0 + c["post_failure_strain"]):
+        if self.failed and self.strain >= post_failure_end(self.peak_strain, c["post_failure_strain"]):
             return "post_failure_strain"
         if self.unloaded_from is not None and self.strain - self.unloaded_from >= c["unloaded_strain"]:
             return "unloaded"
@@ -257,10 +267,10 @@ class BrazilianScene(Scene):
         return f"strain {self.strain:.2e} sigma_eq {self.sigma / 1e6:.1f} MPa"
 
     @classmethod
-    def progress_target(cls, config: dict, series: Path) -> tuple[float, str] | None:
+    def progress_target(cls, config: dict, series: Path) -> dict | None:
         """max_strain is only where loading stops if the disc never fails; most discs end
-        post_failure_strain past their peak. The records tell whether it failed (the same test
-        as measure() and the loading phase's end, on the recorded values), and so where it ends."""
+        post_failure_strain past their peak. The records tell whether it failed (has_failed on
+        the recorded values, the peak tracked as measure() does), and so where it ends."""
         target = super().progress_target(config, series)
         if target is None or not series.exists():
             return target
@@ -279,15 +289,19 @@ class BrazilianScene(Scene):
                     break
                 if sigma > peak:
                     peak, peak_strain = sigma, strain
-                if sigma < (1.0 - drop) * peak:
+                if has_failed(sigma, peak, drop):
                     failure = strain
                     break
         if failure is None:
-            return target[0], (f"or sooner: a disc that fails (sigma_eq {100 * drop:.0f} % below its peak) "
-                               f"stops post_failure_strain = {after:g} past its peak's strain")
-        end = min(target[0], peak_strain * (1.0 + after))
-        return end, (f"failed at axial_strain {failure:.4g} (peak {peak / 1e6:.1f} MPa at {peak_strain:.4g}); "
-                     f"ends at post_failure_strain = {after:g} past the peak's strain, or sooner once unloaded")
+            return target | dict(sooner=True, note=f"or sooner: a disc that fails (sigma_eq {100 * drop:.0f} % "
+                                                   f"below its peak) stops post_failure_strain = {after:g} past "
+                                                   f"its peak's strain")
+        end = post_failure_end(peak_strain, after)
+        if end >= target["target"]:
+            return target
+        return dict(target=end, of="its end", sooner=True,
+                    note=f"failed at axial_strain {failure:.4g} (peak {peak / 1e6:.1f} MPa at {peak_strain:.4g}); "
+                         f"ends at post_failure_strain = {after:g} past the peak's strain, or sooner once unloaded")
 
     # -- products -------------------------------------------------------------------------------
     def summary(self, series: SeriesWriter) -> dict:

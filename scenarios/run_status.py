@@ -126,12 +126,10 @@ def describe(run_dir: str | Path) -> dict:
         out["last_record_age_s"] = time.time() - (run / "series.csv").stat().st_mtime
     if out["state"] != "finished" and column and row and column[0] in row and config.get(column[1]):
         try:
-            target, note = scene.progress_target(config, run / "series.csv")
+            end = scene.progress_target(config, run / "series.csv")
             value = float(row[column[0]])
-            # (of: what the target is, the parameter itself or the end the records foretell)
-            of = column[1] if target == float(config[column[1]]) else "its end"
-            out["progress"] = dict(column=column[0], value=value, target=target, parameter=column[1], of=of,
-                                   fraction=value / target, note=note)
+            out["progress"] = dict(column=column[0], value=value, parameter=column[1], **end,
+                                   fraction=value / end["target"])
         except (TypeError, ValueError):
             pass
     ckpts = list_checkpoints(run)
@@ -242,8 +240,8 @@ def format_sweep_status(s: dict) -> str:
         if h := c.get("holder"):
             line += f" (pid {h.get('pid', '?')} on {h.get('host', '?')})"
         if p := c.get("progress"):
-            line += (f", {p['column']} {p['value']:.4g} of {p['target']:.4g} ({p.get('of', p['parameter'])}"
-                     + (" or sooner" if p.get("note", "").startswith("or sooner") else "") + f"), {100 * p['fraction']:.1f} %")
+            line += (f", {p['column']} {p['value']:.4g} of {p['target']:.4g} ({p['of']}"
+                     + (" or sooner" if p["sooner"] and p["of"] == p["parameter"] else "") + f"), {100 * p['fraction']:.1f} %")
         if c.get("error"):
             line += f": {c['error']}"
         lines.append(line)
@@ -278,7 +276,7 @@ def format_status(s: dict) -> str:
         lines.append(f"  no process holds the folder and run.log has no end: killed, or its machine lost; "
                      f"continue from the newest checkpoint with: gouge-warp resume {s['run']}")
     if p := s.get("progress"):
-        lines.append(f"  progress: {p['column']} {p['value']:.4g} of {p['target']:.4g} ({p.get('of', p['parameter'])}), "
+        lines.append(f"  progress: {p['column']} {p['value']:.4g} of {p['target']:.4g} ({p['of']}), "
                      f"{100 * p['fraction']:.1f} %" + (f"; {p['note']}" if p.get("note") else ""))
     if r := s.get("rate"):
         line = (f"  rate: {r['steps_per_s']:.4g} steps/s of run time between the checkpoints at steps "
