@@ -210,13 +210,12 @@ def run_case_batch(scene: str, configs: list[dict], run_dirs: list[str], quiet: 
             continue
         try:
             cls, cfg = _resolved(scene, config)
-            scenes.append(cls(cfg))
+            member = cls(cfg)
             _fresh(path)
         except Exception as exc:  # noqa: BLE001
-            if len(scenes) > len(folders):
-                scenes.pop()
             results[k] = _failure(exc)
             continue
+        scenes.append(member)
         folders.append(path)
         index.append(k)
     if scenes:
