@@ -6,12 +6,13 @@ the oedometer, each case's series.csv); nothing here runs a case.
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 from pathlib import Path
 
 import numpy as np
+
+from gouge_warp.io.atomic import atomic_write_csv, atomic_write_text
 
 
 # what study.png shows when the study file names no plot.y
@@ -70,11 +71,10 @@ def plot_oedometer_study(study: dict, rows: list[dict], out: Path, case_dirs: di
     strain = [strain_from_height(d["wall_height"], r.get("zero_load_height_m")) for d, r in zip(series, rows)]
     at = [values_at_strains(e, {"stress": d["vertical_stress"], "damage": d["damage"]}, strains)
           for e, d in zip(strain, series)]
-    with open(out / "study_strains.csv", "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["case", x] + [f"stress_at_{e:g}_pa" for e in strains] + [f"damage_at_{e:g}" for e in strains])
-        for r, a in zip(rows, at):
-            w.writerow([r["case"], r[x]] + [a[e]["stress"] for e in strains] + [a[e]["damage"] for e in strains])
+    atomic_write_csv(out / "study_strains.csv",
+                     [["case", x] + [f"stress_at_{e:g}_pa" for e in strains] + [f"damage_at_{e:g}" for e in strains]]
+                     + [[r["case"], r[x]] + [a[e]["stress"] for e in strains] + [a[e]["damage"] for e in strains]
+                        for r, a in zip(rows, at)])
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4), dpi=120)
     for e in strains:
         st = np.array([a[e]["stress"] for a in at]) / 1e6
@@ -134,7 +134,7 @@ def plot_cohort(study: dict, rows: list[dict], out: Path) -> None:
             if np.isfinite(v).any():
                 entry[f"mean_{key}"] = float(np.nanmean(v))
         stats.append(entry)
-    (out / "cohort.json").write_text(json.dumps(dict(weibull=fit, by_size=stats), indent=1) + "\n")
+    atomic_write_text(out / "cohort.json", json.dumps(dict(weibull=fit, by_size=stats), indent=1) + "\n")
     fig, ax = plt.subplots(figsize=(5, 4), dpi=120)
     ax.loglog(ratio, strength / 1e6, "o", alpha=0.5, label="realisations")
     ax.errorbar([s["size_ratio"] for s in stats], [s["mean_pa"] / 1e6 for s in stats],

@@ -45,6 +45,8 @@ from pathlib import Path
 
 import numpy as np
 
+from gouge_warp.io.atomic import atomic_write_csv, atomic_write_text
+
 from .study_plots import plot_oedometer_study, plot_study
 
 
@@ -96,7 +98,7 @@ def _finished(run_dir: Path, key: str) -> bool:
         return False
     marker = run_dir / "case.json"
     if not marker.exists():  # a folder from before case keys: its summary counts, keyed now
-        marker.write_text(json.dumps({"key": key}) + "\n")
+        atomic_write_text(marker, json.dumps({"key": key}) + "\n")
         return True
     return json.loads(marker.read_text()).get("key") == key
 
@@ -170,7 +172,8 @@ def _outcome(path: Path, config: dict, summary: dict) -> dict:
 
 
 def _mark_done(path: Path, config: dict) -> dict:
-    (path / "case.json").write_text(json.dumps({"key": case_key(dict(config))}) + "\n")
+    # the key a resumed sweep skips this case by: written whole, or a resume could not read it
+    atomic_write_text(path / "case.json", json.dumps({"key": case_key(dict(config))}) + "\n")
     return {"status": "ok", "error": ""}
 
 
@@ -466,12 +469,11 @@ def write_cohort_stats(table: Path, out: Path) -> dict:
     with open(table) as f:
         rows = list(csv.DictReader(f))
     stats = cohort_stats(rows)
-    (out / "cohort_stats.json").write_text(json_text(stats))
-    with open(out / "cohort_stats.csv", "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["value", "n", "mean", "std", "sem", "min", "max"])
-        for key, s in stats["values"].items():
-            w.writerow([key, s["n"], s["mean"], s["std"], s["sem"], s["min"], s["max"]])
+    atomic_write_text(out / "cohort_stats.json", json_text(stats))
+    atomic_write_csv(out / "cohort_stats.csv",
+                     [["value", "n", "mean", "std", "sem", "min", "max"]]
+                     + [[key, s["n"], s["mean"], s["std"], s["sem"], s["min"], s["max"]]
+                        for key, s in stats["values"].items()])
     return stats
 
 

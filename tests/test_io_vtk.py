@@ -9,7 +9,7 @@ from test_io_checkpoint import A, bonded_scene
 
 from gouge_warp import fields
 from gouge_warp.damage import DamageCounter
-from gouge_warp.io.atomic import atomic_path, atomic_write_text
+from gouge_warp.io.atomic import atomic_path, atomic_write_csv, atomic_write_text
 from gouge_warp.io.vtk import PARTS, PvdCollection, write_vtk_snapshot
 from gouge_warp.model import ModelBuilder
 
@@ -117,6 +117,22 @@ def test_atomic_write_keeps_old_file_on_failure(tmp_path):
             raise RuntimeError("killed")
     assert target.read_text() == "old"
     assert [p.name for p in tmp_path.iterdir()] == ["x.txt"]
+
+
+def test_atomic_csv_keeps_old_table_when_a_row_fails(tmp_path):
+    target = tmp_path / "t.csv"
+    atomic_write_csv(target, [["a", "b"], [1, 2]])
+    assert target.read_text().splitlines() == ["a,b", "1,2"]
+
+    def rows():  # a table whose third row fails while it is being formatted
+        yield ["a", "b"]
+        yield [3, 4]
+        raise RuntimeError("killed")
+
+    with pytest.raises(RuntimeError):
+        atomic_write_csv(target, rows())
+    assert target.read_text().splitlines() == ["a,b", "1,2"]
+    assert [p.name for p in tmp_path.iterdir()] == ["t.csv"]
 
 
 def test_contact_line_across_the_periodic_seam_is_short():

@@ -12,6 +12,7 @@ import json
 import sys
 from pathlib import Path
 
+from ..io.atomic import atomic_write_text
 from .presets import SCENES, make_sample, scene_parameters
 from .sample import sample_summary, save_sample_npz, save_sample_png
 
@@ -84,7 +85,7 @@ def run(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     summary = sample_summary(sample)
-    (out / "sample.json").write_text(json.dumps(summary, indent=2) + "\n")
+    atomic_write_text(out / "sample.json", json.dumps(summary, indent=2) + "\n")
     save_sample_png(sample, out / "sample.png")
     save_sample_npz(sample, out / "sample.npz")
     t = sample.info["timings"]["total"]

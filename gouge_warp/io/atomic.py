@@ -72,6 +72,19 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     atomic_write_bytes(path, text.encode("utf-8"))
 
 
+def atomic_write_csv(path: str | os.PathLike, rows) -> None:
+    """Write ``rows`` (sequences of cells, the header first) as a CSV file, atomically: the whole
+    table is formatted before the file is touched, so a failure in any row leaves the old one."""
+    import csv
+    import io
+
+    buf = io.StringIO(newline="")
+    w = csv.writer(buf)
+    for row in rows:
+        w.writerow(row)
+    atomic_write_text(path, buf.getvalue())
+
+
 def remove_stale_temporaries(folder: str | os.PathLike) -> list[Path]:
     """Delete temporary files left in ``folder`` by a writer that was killed; return them."""
     gone = []
