@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
 # The GPU work of a session, in the few calls of the device tool (see ../shared/gpu/README.md).
 # The machine is given back 30 s after a call, so the calls follow each other at once:
-#   calls 1-5 (carry .gpu/aN): mkdir -p /tmp/wparts && cp .gpu/aN/part_* /tmp/wparts/
-#   call 6 (carry .gpu/b):  GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh main
-# (Warp's GPU build, ~79 MiB, in six parts: ../shared/gpu/stage-warp writes two, re-split with
-#  `cat .gpu/a/part_* .gpu/b/part_* | split -n 6 -d -a 1 - part_` into a1..a5 and b, wheels in b,
+#   calls 1-6 (carry .gpu/aN): mkdir -p /tmp/wparts && cp .gpu/aN/part_* /tmp/wparts/
+#   call 7 (carry .gpu/b):  GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh main
+# (Warp's GPU build, ~79 MiB, in seven parts: ../shared/gpu/stage-warp writes two, re-split with
+#  `cat .gpu/a/part_* .gpu/b/part_* | split -n 7 -d -a 1 - part_` into a1..a6 and b, wheels in b,
 #  so that a call's carry plus the tree, which holds the partial runs' checkpoints, stays within
 #  64 MiB)
 #   call 3..:               GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh poll 560
@@ -14,7 +14,7 @@
 # then ... gpu_session.sh resume (same warm machine) to continue them. A partial run of an earlier
 # session: call `stage-runs` (carry .gpu/runs), then CONTINUE="shear" ... gpu_session.sh continue
 # (NEW="brazilian" starts that reference beside it, RUN_TESTS=1 runs the CUDA tests beside both).
-# The batch of a lease (2026-12-18): a1..a5 (a few seconds each), then, carrying .gpu/b,
+# The batch of a lease (2026-12-18): a1..a6 (a few seconds each), then, carrying .gpu/b,
 #   TP_N="1000 16000 64000 250000" TP_T=150 TP_SAVE=1 COHORT_N=20 STAGES=1 ... bench   (the idle GPU first)
 #   TP_PLAIN=0 TP_COND=1 TP_GRAPH=64 TP_N_VAR="1000 16000" ... bench         (#14's graph variants)
 #   CONTINUE=shear RUN_TESTS=1 RESTART=1 AGREE=1 TESTS_T=300 REF_WALL=1500 MAIN_END=560 ... continue
