@@ -1,0 +1,96 @@
+"""Whether the Brazilian size effect flattens towards fine subgrains: the power law fitted to the
+coarser sizes, extrapolated to the finest, against the finest size's own mean.
+
+    python docs/size_extrapolation_check.py docs/results/brazilian-size-cohort-cpu [--finest 3e-6]
+
+The table is a sweep's (or a merge's) summary.csv with the finished realisations of every size.
+The fit is ordinary least squares of log strength on log D/d over every realisation of the
+sizes other than the finest (as cohort.json's Weibull fit does over all of them); the
+extrapolation's standard error comes from the fit's covariance, the finest mean's from its own
+scatter, and the two are independent (different discs), so the difference is judged against
+sqrt(se_line^2 + se_mean^2). Also printed: the fit over all sizes (its Weibull modulus
+m = -2 / exponent) and where the finest mean lies against that line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+
+
+def rows_of(path: Path) -> list[dict]:
+    table = path / "summary.csv" if path.is_dir() else path
+    with open(table, newline="") as f:
+        return [r for r in csv.DictReader(f) if r.get("status") == "ok"]
+
+
+def fit(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Least squares y = c0 + c1 x: the coefficients and their covariance."""
+    a = np.column_stack([np.ones_like(x), x])
+    coef, res, *_ = np.linalg.lstsq(a, y, rcond=None)
+    dof = len(x) - 2
+    s2 = float(np.sum((y - a @ coef) ** 2)) / dof
+    return coef, s2 * np.linalg.inv(a.T @ a)
+
+
+def line_at(coef, cov, x0: float) -> tuple[float, float]:
+    """The fitted log value at x0 and its standard error."""
+    g = np.array([1.0, x0])
+    return float(g @ coef), math.sqrt(float(g @ cov @ g))
+
+
+def check(rows: list[dict], finest: float | None = None, value: str = "diametral_strength_pa") -> dict:
+    size = np.array([float(r["subgrain_size"]) for r in rows])
+    ratio = np.array([float(r["size_ratio"]) for r in rows])
+    strength = np.array([float(r[value]) for r in rows])
+    finest = float(size.min()) if finest is None else finest
+    fine = np.isclose(size, finest, rtol=1e-9)
+    if fine.sum() < 2 or len(set(size[~fine])) < 2:
+        raise ValueError("need at least two realisations of the finest size and two coarser sizes")
+    x, y = np.log(ratio), np.log(strength)
+    x0 = float(x[fine][0])
+    mean = float(strength[fine].mean())
+    se_mean = float(strength[fine].std(ddof=1)) / math.sqrt(int(fine.sum()))
+    out = dict(finest_m=finest, size_ratio=float(ratio[fine][0]), n_finest=int(fine.sum()), finest_mean_pa=mean,
+               finest_sem_pa=se_mean, n_by_size={f"{s:g}": int(np.isclose(size, s).sum()) for s in sorted(set(size))})
+    for name, sel in (("coarser", ~fine), ("all", np.ones_like(fine))):
+        coef, cov = fit(x[sel], y[sel])
+        log_at, se_log = line_at(coef, cov, x0)
+        at = math.exp(log_at)
+        se_line = at * se_log  # (delta method: d exp(u) = exp(u) du)
+        diff = mean - at
+        sigma = math.hypot(se_line, se_mean) if name == "coarser" else None
+        out[name] = dict(exponent=float(coef[1]), exponent_se=math.sqrt(cov[1, 1]),
+                         weibull_modulus=-2.0 / float(coef[1]), line_at_finest_pa=at, line_se_pa=se_line,
+                         finest_minus_line_pa=diff, relative=diff / at,
+                         difference_in_se=(diff / sigma) if sigma else None)
+    return out
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("table", type=Path, help="a summary.csv, or the folder that holds it")
+    p.add_argument("--finest", type=float, default=None, help="the finest subgrain size, m (default: the smallest)")
+    p.add_argument("--value", default="diametral_strength_pa")
+    a = p.parse_args(argv)
+    r = check(rows_of(a.table), a.finest, a.value)
+    print(f"realisations by subgrain size (m): {r['n_by_size']}")
+    print(f"finest (d = {r['finest_m']:g} m, D/d = {r['size_ratio']:.1f}): mean {r['finest_mean_pa'] / 1e6:.1f} "
+          f"+- {r['finest_sem_pa'] / 1e6:.1f} MPa (standard error), n = {r['n_finest']}")
+    for name, label in (("coarser", "fit over the coarser sizes"), ("all", "fit over all sizes")):
+        f = r[name]
+        line = (f"{label}: exponent {f['exponent']:.3f} +- {f['exponent_se']:.3f}, m = {f['weibull_modulus']:.1f}; "
+                f"line at the finest {f['line_at_finest_pa'] / 1e6:.1f} +- {f['line_se_pa'] / 1e6:.1f} MPa; "
+                f"finest mean - line {f['finest_minus_line_pa'] / 1e6:+.1f} MPa ({100 * f['relative']:+.1f} %)")
+        if f["difference_in_se"] is not None:
+            line += f", {f['difference_in_se']:.2f} standard errors of the difference"
+        print(line)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
