@@ -9,7 +9,9 @@ sizes other than the finest (as cohort.json's Weibull fit does over all of them)
 extrapolation's standard error comes from the fit's covariance, the finest mean's from its own
 scatter, and the two are independent (different discs), so the difference is judged against
 sqrt(se_line^2 + se_mean^2). Also printed: the fit over all sizes (its Weibull modulus
-m = -2 / exponent) and where the finest mean lies against that line.
+m = -2 / exponent), where the finest mean lies against that line, and the local exponent
+between each pair of neighbouring sizes (from their log means), which a single power law keeps
+the same.
 """
 
 from __future__ import annotations
@@ -68,6 +70,16 @@ def check(rows: list[dict], finest: float | None = None, value: str = "diametral
                          weibull_modulus=-2.0 / float(coef[1]), line_at_finest_pa=at, line_se_pa=se_line,
                          finest_minus_line_pa=diff, relative=diff / at,
                          difference_in_se=(diff / sigma) if sigma else None)
+    # the local exponent between neighbouring sizes, from the log of each size's mean (its
+    # standard error sem / mean): a single power law has the same exponent between every pair
+    by = sorted(set(ratio))
+    logm = {v: (math.log(strength[ratio == v].mean()),
+                strength[ratio == v].std(ddof=1) / math.sqrt((ratio == v).sum()) / strength[ratio == v].mean())
+            for v in by}
+    out["local"] = [dict(from_ratio=float(u), to_ratio=float(v),
+                         exponent=(logm[v][0] - logm[u][0]) / math.log(v / u),
+                         exponent_se=math.hypot(logm[u][1], logm[v][1]) / math.log(v / u))
+                    for u, v in zip(by, by[1:])]
     return out
 
 
@@ -89,6 +101,9 @@ def main(argv=None) -> int:
         if f["difference_in_se"] is not None:
             line += f", {f['difference_in_se']:.2f} standard errors of the difference"
         print(line)
+    for f in r["local"]:
+        print(f"local exponent D/d {f['from_ratio']:.1f} -> {f['to_ratio']:.1f}: {f['exponent']:.3f} +- "
+              f"{f['exponent_se']:.3f} (m = {-2 / f['exponent']:.1f})")
     return 0
 
 

@@ -39,6 +39,7 @@ def test_an_exact_power_law_extrapolates_to_the_finest_mean():
         assert r[name]["exponent"] == pytest.approx(-0.2, abs=1e-6)
         assert r[name]["weibull_modulus"] == pytest.approx(10.0, rel=1e-4)
         assert abs(r[name]["relative"]) < 1e-6
+    assert [f["exponent"] for f in r["local"]] == pytest.approx([-0.2] * 3, abs=1e-6)
 
 
 def test_a_flattening_at_the_finest_size_is_resolved_and_scatter_alone_is_not():
@@ -47,6 +48,9 @@ def test_a_flattening_at_the_finest_size_is_resolved_and_scatter_alone_is_not():
     flat = mod.check(cohort_rows(sizes, 40, -0.2, finest_factor=1.10, scatter=0.05, seed=1))
     assert flat["coarser"]["difference_in_se"] > 3  # 10 % high against ~1-2 % standard errors
     assert flat["coarser"]["relative"] == pytest.approx(0.10, abs=0.04)
+    # only the last pair of sizes flattens: ln(1.1) / ln(5 / 3) = 0.187 less steep
+    last = flat["local"][-1]
+    assert last["exponent"] + 0.2 == pytest.approx(math.log(1.1) / math.log(5 / 3), abs=3 * last["exponent_se"])
     same = [mod.check(cohort_rows(sizes, 40, -0.2, scatter=0.05, seed=s))["coarser"]["difference_in_se"]
             for s in range(20)]
     assert np.mean(np.abs(same) < 2) >= 0.8  # |z| < 2 about 95 % of the time for a true power law
