@@ -34,7 +34,17 @@ def signal_after_chunk(monkeypatch, chunk: int, signum=signal.SIGINT):
     monkeypatch.setattr(Simulator, "run", run)
 
 
-def test_first_signal_asks_second_interrupts_and_handlers_come_back():
+@pytest.fixture
+def python_ctrl_c():
+    """SIGINT handled as in an interactive Python (KeyboardInterrupt), whatever this process
+    inherited: a test run started in the background by a shell (`... &`, as CI jobs may be)
+    inherits SIGINT ignored, and Python then installs no handler of its own."""
+    inherited = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, inherited)
+
+
+def test_first_signal_asks_second_interrupts_and_handlers_come_back(python_ctrl_c):
     before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
     with StopOnSignal() as request:
         assert not request.requested
@@ -43,6 +53,19 @@ def test_first_signal_asks_second_interrupts_and_handlers_come_back():
         with pytest.raises(KeyboardInterrupt):
             signal.raise_signal(signal.SIGINT)  # the second: Python's own Ctrl-C
     assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before
+
+
+def test_the_second_signal_does_what_the_process_did_before_even_ignore_it():
+    inherited = signal.signal(signal.SIGINT, signal.SIG_IGN)  # e.g. a job started with `&`
+    try:
+        with StopOnSignal() as request:
+            signal.raise_signal(signal.SIGINT)  # the first one still asks for a stop
+            assert request.signal_name == "SIGINT"
+            signal.raise_signal(signal.SIGINT)  # the second: ignored, as it was before
+            assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, inherited)
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
