@@ -27,6 +27,8 @@ from gouge_warp.analysis import young_modulus_hondros
 from gouge_warp.config import Param
 
 from .base import Observable, Phase, Scene
+from .building import add_sample_bodies, box
+from .run_folder import SeriesWriter
 
 
 def has_failed(sigma: float, peak: float, failure_drop: float) -> bool:
@@ -37,8 +39,6 @@ def has_failed(sigma: float, peak: float, failure_drop: float) -> bool:
 def post_failure_end(peak_strain: float, post_failure_strain: float) -> float:
     """The axial strain a failed disc is loaded to: post_failure_strain past its peak's strain."""
     return peak_strain * (1.0 + post_failure_strain)
-from .building import add_sample_bodies, box
-from .run_folder import SeriesWriter
 
 
 class BrazilianScene(Scene):
