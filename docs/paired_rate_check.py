@@ -16,11 +16,12 @@ import csv
 import math
 from pathlib import Path
 
+from gouge_warp.scenarios.sweep_merge import read_rows
+
 
 def _rows(path: Path) -> list[dict]:
-    table = path / "summary.csv" if path.is_dir() else path
-    with open(table, newline="") as f:
-        return [r for r in csv.DictReader(f) if r.get("status") == "ok"]
+    """The finished rows of a sweep's summary.csv (or its folder)."""
+    return [r for r in read_rows(path) if r.get("status") == "ok"]
 
 
 def paired(slow: list[dict], fast: list[dict], value: str) -> list[dict]:

@@ -5,7 +5,7 @@ coarser sizes, extrapolated to the finest, against the finest size's own mean.
 
 The table is a sweep's (or a merge's) summary.csv with the finished realisations of every size.
 The fit is ordinary least squares of log strength on log D/d over every realisation of the
-sizes other than the finest (as cohort.json's Weibull fit does over all of them); the
+sizes other than the finest (gouge_warp.analysis.weibull_size_fit, cohort.json's fit); the
 extrapolation's standard error comes from the fit's covariance, the finest mean's from its own
 scatter, and the two are independent (different discs), so the difference is judged against
 sqrt(se_line^2 + se_mean^2). Also printed: the fit over all sizes (its Weibull modulus
@@ -17,32 +17,18 @@ the same.
 from __future__ import annotations
 
 import argparse
-import csv
 import math
 from pathlib import Path
 
 import numpy as np
 
+from gouge_warp.analysis import weibull_size_fit
+from gouge_warp.scenarios.sweep_merge import read_rows
+
 
 def rows_of(path: Path) -> list[dict]:
-    table = path / "summary.csv" if path.is_dir() else path
-    with open(table, newline="") as f:
-        return [r for r in csv.DictReader(f) if r.get("status") == "ok"]
-
-
-def fit(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Least squares y = c0 + c1 x: the coefficients and their covariance."""
-    a = np.column_stack([np.ones_like(x), x])
-    coef, res, *_ = np.linalg.lstsq(a, y, rcond=None)
-    dof = len(x) - 2
-    s2 = float(np.sum((y - a @ coef) ** 2)) / dof
-    return coef, s2 * np.linalg.inv(a.T @ a)
-
-
-def line_at(coef, cov, x0: float) -> tuple[float, float]:
-    """The fitted log value at x0 and its standard error."""
-    g = np.array([1.0, x0])
-    return float(g @ coef), math.sqrt(float(g @ cov @ g))
+    """The finished realisations of a sweep's summary.csv (or its folder)."""
+    return [r for r in read_rows(path) if r.get("status") == "ok"]
 
 
 def check(rows: list[dict], finest: float | None = None, value: str = "diametral_strength_pa") -> dict:
@@ -53,23 +39,18 @@ def check(rows: list[dict], finest: float | None = None, value: str = "diametral
     fine = np.isclose(size, finest, rtol=1e-9)
     if fine.sum() < 2 or len(set(size[~fine])) < 2:
         raise ValueError("need at least two realisations of the finest size and two coarser sizes")
-    x, y = np.log(ratio), np.log(strength)
-    x0 = float(x[fine][0])
+    at_ratio = float(ratio[fine][0])
     mean = float(strength[fine].mean())
     se_mean = float(strength[fine].std(ddof=1)) / math.sqrt(int(fine.sum()))
-    out = dict(finest_m=finest, size_ratio=float(ratio[fine][0]), n_finest=int(fine.sum()), finest_mean_pa=mean,
+    out = dict(finest_m=finest, size_ratio=at_ratio, n_finest=int(fine.sum()), finest_mean_pa=mean,
                finest_sem_pa=se_mean, n_by_size={f"{s:g}": int(np.isclose(size, s).sum()) for s in sorted(set(size))})
     for name, sel in (("coarser", ~fine), ("all", np.ones_like(fine))):
-        coef, cov = fit(x[sel], y[sel])
-        log_at, se_log = line_at(coef, cov, x0)
-        at = math.exp(log_at)
-        se_line = at * se_log  # (delta method: d exp(u) = exp(u) du)
-        diff = mean - at
-        sigma = math.hypot(se_line, se_mean) if name == "coarser" else None
-        out[name] = dict(exponent=float(coef[1]), exponent_se=math.sqrt(cov[1, 1]),
-                         weibull_modulus=-2.0 / float(coef[1]), line_at_finest_pa=at, line_se_pa=se_line,
-                         finest_minus_line_pa=diff, relative=diff / at,
-                         difference_in_se=(diff / sigma) if sigma else None)
+        f = weibull_size_fit(ratio[sel], strength[sel], at=at_ratio)
+        diff = mean - f["line_at_pa"]
+        sigma = math.hypot(f["line_se_pa"], se_mean) if name == "coarser" else None
+        out[name] = dict(exponent=f["exponent"], exponent_se=f["exponent_se"], weibull_modulus=f["weibull_modulus"],
+                         line_at_finest_pa=f["line_at_pa"], line_se_pa=f["line_se_pa"], finest_minus_line_pa=diff,
+                         relative=diff / f["line_at_pa"], difference_in_se=(diff / sigma) if sigma else None)
     # the local exponent between neighbouring sizes, from the log of each size's mean (its
     # standard error sem / mean): a single power law has the same exponent between every pair
     by = sorted(set(ratio))

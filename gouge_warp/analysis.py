@@ -84,10 +84,12 @@ def young_modulus_hondros(strain: np.ndarray, sigma_eq: np.ndarray, alpha: float
                                  fit_window="20-60 % of the peak stress, before the peak"))
 
 
-def weibull_size_fit(size_ratio: np.ndarray, strength: np.ndarray) -> dict:
+def weibull_size_fit(size_ratio: np.ndarray, strength: np.ndarray, at: float | None = None) -> dict:
     """Fit sigma_f = A (D/d)^(-2/m) by least squares in log-log; returns m and A, the exponent
     -2/m with its standard error (from the residuals; NaN with fewer than three points), and the
-    m that the exponent +-2 standard errors give (an approximate 95 % range).
+    m that the exponent +-2 standard errors give (an approximate 95 % range). With ``at`` (a D/d)
+    also the fitted line there, ``line_at_pa``, and its standard error ``line_se_pa`` (from the
+    fit's covariance, s^2 (1/n + (x0 - mean x)^2 / Sxx) in log, times the value).
 
     A negative fitted exponent -2/m means strength falls with D/d (m > 0)."""
     x, y = np.log(np.asarray(size_ratio, float)), np.log(np.asarray(strength, float))
@@ -96,10 +98,17 @@ def weibull_size_fit(size_ratio: np.ndarray, strength: np.ndarray) -> dict:
         return dict(weibull_modulus=nan, prefactor_pa=nan, exponent=nan, exponent_se=nan, weibull_modulus_range=[nan, nan])
     b, a = np.polyfit(x, y, 1)
     m = -2.0 / b if b != 0 else float("inf")
-    se = nan
+    se = s2 = nan
+    sxx = float((x - x.mean()) @ (x - x.mean()))
     if len(x) > 2:
         resid = y - (a + b * x)
-        se = float(math.sqrt(resid @ resid / (len(x) - 2) / ((x - x.mean()) @ (x - x.mean()))))
+        s2 = float(resid @ resid / (len(x) - 2))
+        se = float(math.sqrt(s2 / sxx))
     lo, hi = sorted(float(-2.0 / e) if e != 0 else float("inf") for e in (b - 2 * se, b + 2 * se)) if se == se else (nan, nan)
-    return dict(weibull_modulus=float(m), prefactor_pa=float(math.exp(a)), exponent=float(b), exponent_se=se,
-                weibull_modulus_range=[lo, hi])
+    out = dict(weibull_modulus=float(m), prefactor_pa=float(math.exp(a)), exponent=float(b), exponent_se=se,
+               weibull_modulus_range=[lo, hi])
+    if at is not None:
+        x0 = math.log(at)
+        line = math.exp(a + b * x0)
+        out |= dict(line_at_pa=line, line_se_pa=line * math.sqrt(s2 * (1.0 / len(x) + (x0 - x.mean()) ** 2 / sxx)))
+    return out

@@ -579,13 +579,10 @@ def write_manifest(out: Path, study: dict, case_folders: list[str]) -> None:
 def write_table_csv(path: Path, rows: list[dict], columns: list[str]) -> None:
     """The summary table as CSV (a missing value or None: an empty cell), written whole or not at
     all: a sweep killed while writing it leaves the last table."""
-    from gouge_warp.io.atomic import atomic_path
-
-    with atomic_path(path) as tmp:
-        with open(tmp, "w", newline="") as f:
-            w = csv.DictWriter(f, columns)
-            w.writeheader()
-            w.writerows(rows)
+    extra = {k for r in rows for k in r} - set(columns)
+    if extra:  # (a column the caller left out would be lost without a word)
+        raise ValueError(f"summary table: rows hold columns not in the table: {sorted(extra)}")
+    atomic_write_csv(path, [columns] + [[r.get(c) for c in columns] for r in rows])
 
 
 def write_table_h5(path: Path, rows: list[dict], columns: list[str]) -> None:

@@ -55,3 +55,22 @@ def test_weibull_fit_standard_error_is_the_regression_one():
     lo, hi = fit["weibull_modulus_range"]
     assert lo == pytest.approx(-2 / (ref.slope - 2 * ref.stderr)) and hi == pytest.approx(-2 / (ref.slope + 2 * ref.stderr))
     assert lo < fit["weibull_modulus"] < hi
+
+
+def test_weibull_fit_line_at_a_size_with_its_standard_error():
+    """The fitted line at a D/d beyond the data and its standard error: the prediction's
+    variance g C g^T from the covariance C of numpy's least-squares fit, g = (x0, 1), times the
+    value (d exp(u) = exp(u) du)."""
+    rng = np.random.default_rng(2)
+    r = np.repeat([10.0, 20.0, 40.0], 8)
+    s = 4e8 * r ** (-2 / 8.0) * np.exp(rng.normal(0, 0.08, r.size))
+    fit = weibull_size_fit(r, s, at=67.0)
+    x, y = np.log(r), np.log(s)
+    coef, unscaled = np.polyfit(x, y, 1, cov="unscaled")  # (A^T A)^-1
+    resid = y - np.polyval(coef, x)
+    cov = unscaled * (resid @ resid) / (r.size - 2)  # ordinary least squares' s^2 (A^T A)^-1
+    g = np.array([math.log(67.0), 1.0])
+    line = math.exp(coef @ g)
+    assert fit["line_at_pa"] == pytest.approx(line, rel=1e-12)
+    assert fit["line_se_pa"] == pytest.approx(line * math.sqrt(g @ cov @ g), rel=1e-9)
+    assert "line_at_pa" not in weibull_size_fit(r, s)

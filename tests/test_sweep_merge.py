@@ -116,3 +116,14 @@ def test_the_merged_table_may_replace_one_of_its_sources(tmp_path, study):
     merge(study, [tmp_path / "cohort", tmp_path / "more"], tmp_path / "cohort")
     with open(tmp_path / "cohort" / "summary.csv", newline="") as f:
         assert [int(r["seed"]) for r in csv.DictReader(f)] == [r["seed"] for r in first + later]
+
+
+def test_the_summary_table_keeps_every_column_or_refuses(tmp_path):
+    from gouge_warp.scenarios.sweep import write_table_csv
+
+    rows = [dict(case="a", seed=0, value=1.5), dict(case="b", seed=1, value=None)]
+    write_table_csv(tmp_path / "t.csv", rows, ["case", "seed", "value"])
+    assert (tmp_path / "t.csv").read_text().splitlines() == ["case,seed,value", "a,0,1.5", "b,1,"]
+    with pytest.raises(ValueError, match="not in the table: \\['value'\\]"):
+        write_table_csv(tmp_path / "t.csv", rows, ["case", "seed"])
+    assert (tmp_path / "t.csv").read_text().splitlines()[1] == "a,0,1.5"  # the old table stays
