@@ -298,9 +298,8 @@ def build(precision: str, bonded: bool, batched: bool = False, slots: int = 4):
                 history_wedge[slot] = 0
                 continue
             history_partner[slot] = b
-            lc_free, wedge = free_contact_length(cand_lc[slot], cand_wedge[slot], cand_partner, ip, inx, len_prev,
-                                                 len_next, b)
-            lc = lc_free
+            lc = zero
+            wedge = int(0)
             gap = cand_gap[slot]
             n = cand_normal[slot]
             tang = vec2(-n[1], n[0])
@@ -322,6 +321,7 @@ def build(precision: str, bonded: bool, batched: bool = False, slots: int = 4):
             sliding = int(0)
             bond = cand_bond[slot]
             intact = int(0)
+            broke_loaded = int(0)  # the bond broke in this step while its contact was loaded
             if wp.static(bonded):
                 if bond >= 0:
                     intact = 1
@@ -347,11 +347,11 @@ def build(precision: str, bonded: bool, batched: bool = False, slots: int = 4):
                         log_break(log, bond, int(BreakMode.SHEAR), info.step_index[w], info.status)
                     if intact == 0:
                         bonds_intact[bond] = 0
-                        # the free contact it leaves keeps the bond's length while loaded, and
-                        # the half that length leaves out becomes its wedge
-                        if cand_lc[slot] > zero:
-                            wedge = bonds_wedge[bond]
                         bond = -1
+                        # the free contact it leaves keeps the bond's length while loaded, and
+                        # the half that length leaves out becomes its wedge (below)
+                        if cand_lc[slot] > zero:
+                            broke_loaded = 1
                     else:
                         active = 1
             fw_pn = zero  # the wedge's forces at P and at Q (normal, tangential), N/m
@@ -360,8 +360,14 @@ def build(precision: str, bonded: bool, batched: bool = False, slots: int = 4):
             fw_qt = zero
             node_q = int(-1)
             if intact == 0:
+                # (Only a free contact needs its length rule, which reads the neighbours'
+                # candidates: an intact bond's length is its own, and most slots of a bonded
+                # scene are bonds.)
+                lc, wedge = free_contact_length(cand_lc[slot], cand_wedge[slot], cand_partner, ip, inx, len_prev,
+                                                len_next, b)
+                if broke_loaded != 0:
+                    wedge = bonds_wedge[cand_bond[slot]]
                 k_norm = law.k_n
-                lc = lc_free
                 if wedge != 0 and gap < zero:
                     node_q = ip
                     len_q = len_prev
