@@ -8,6 +8,11 @@ such signal only asks the run to stop; the Runner then stops at its next record 
 second signal is not caught: it acts as it would have (KeyboardInterrupt, or the process ends),
 for a run that will not get to its next record.
 
+A signal the process was started with ignored stays ignored (Python's own rule for SIGINT): a
+job a shell puts in the background (`... &`, `nohup`) inherits SIGINT ignored so that a Ctrl-C
+in the terminal leaves it alone, and a run should not take that Ctrl-C as its stop. SIGTERM
+(``kill``) still stops such a job cleanly.
+
 Handlers can be installed only in the main thread; elsewhere (a Dask worker's thread) the
 request never comes and the run behaves as before.
 """
@@ -35,7 +40,8 @@ class StopRequest:
 
 class StopOnSignal:
     """Context manager: SIGINT and SIGTERM set the request (the first one); the handlers that
-    were there before come back on exit, or at the second signal, which they then handle."""
+    were there before come back on exit, or at the second signal, which they then handle. A
+    signal ignored on entry (SIG_IGN) is left ignored."""
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
@@ -46,6 +52,8 @@ class StopOnSignal:
     def __enter__(self) -> StopRequest:
         if threading.current_thread() is threading.main_thread():
             for s in self.SIGNALS:
+                if signal.getsignal(s) is signal.SIG_IGN:
+                    continue
                 self._previous[s] = signal.signal(s, self._handle)
         return self.request
 

@@ -55,21 +55,26 @@ def test_first_signal_asks_second_interrupts_and_handlers_come_back(python_ctrl_
     assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before
 
 
-def test_the_second_signal_does_what_the_process_did_before_even_ignore_it():
-    inherited = signal.signal(signal.SIGINT, signal.SIG_IGN)  # e.g. a job started with `&`
+def test_a_signal_the_process_ignores_stays_ignored(python_ctrl_c):
+    """A job started in the background by a shell inherits SIGINT ignored, so that a Ctrl-C in
+    the terminal leaves it alone: the run must not take that Ctrl-C as a stop. SIGTERM still
+    asks for one."""
+    inherited = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         with StopOnSignal() as request:
-            signal.raise_signal(signal.SIGINT)  # the first one still asks for a stop
-            assert request.signal_name == "SIGINT"
-            signal.raise_signal(signal.SIGINT)  # the second: ignored, as it was before
             assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+            signal.raise_signal(signal.SIGINT)
+            assert not request.requested
+            signal.raise_signal(signal.SIGTERM)
+            assert request.signal_name == "SIGTERM"
         assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
     finally:
         signal.signal(signal.SIGINT, inherited)
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
-def test_a_signal_stops_the_run_at_its_next_record_and_resume_finishes_it(tmp_path, monkeypatch, signum):
+def test_a_signal_stops_the_run_at_its_next_record_and_resume_finishes_it(tmp_path, monkeypatch, signum,
+                                                                         python_ctrl_c):
     full, cut = tmp_path / "full", tmp_path / "cut"
     run_scene(micro(), full, progress=False)
     signal_after_chunk(monkeypatch, 3, signum)
