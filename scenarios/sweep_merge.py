@@ -12,6 +12,8 @@ What is refused, because it would bias the statistics silently:
   realisation counted twice;
 * a source whose table lacks one of the study's varied parameters: rows that cannot be told
   apart.
+A source folder that is itself a merge keeps its merged_from.json inside the new one, so a
+cohort grown in place by merge after merge still names every sweep its rows came from.
 Rows that did not finish (failed, stopped, not run) stay in the table with their status and are
 left out of the plots and fits, as in a sweep. Nothing is run; besides the tables, only an
 oedometer study's figures read each case's series.csv, in the case folders beside each source's
@@ -21,6 +23,7 @@ table (left out, saying so, where those folders are not there).
 from __future__ import annotations
 
 import csv
+import json
 from pathlib import Path
 
 from gouge_warp.io.atomic import atomic_path
@@ -83,7 +86,13 @@ def merge(study_path: Path, sources: list[Path], out: Path) -> Path:
             seen[key] = str(source)
             case_dirs[str(row.get("case"))] = folder / str(row.get("case"))
         rows += part
-        record.append(dict(source=str(source), rows=len(part), finished=sum(r.get("status") == "ok" for r in part)))
+        entry = dict(source=str(source), rows=len(part), finished=sum(r.get("status") == "ok" for r in part))
+        earlier = folder / MERGE_RECORD
+        if source.is_dir() and earlier.is_file():
+            # a folder grown by earlier merges: its own record goes with it, so the sweeps its
+            # rows came from stay named when the folder is merged again (into itself, often)
+            entry["merged_from"] = json.loads(earlier.read_text())
+        record.append(entry)
     out.mkdir(parents=True, exist_ok=True)
     columns = list(dict.fromkeys(k for r in rows for k in r))
     table = out / "summary.csv"

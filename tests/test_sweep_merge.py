@@ -116,6 +116,16 @@ def test_the_merged_table_may_replace_one_of_its_sources(tmp_path, study):
     merge(study, [tmp_path / "cohort", tmp_path / "more"], tmp_path / "cohort")
     with open(tmp_path / "cohort" / "summary.csv", newline="") as f:
         assert [int(r["seed"]) for r in csv.DictReader(f)] == [r["seed"] for r in first + later]
+    # grown again: the record of the first merge stays inside the second's
+    write_table(tmp_path / "most", [20e-6], [4], rng=np.random.default_rng(10))
+    merge(study, [tmp_path / "cohort", tmp_path / "most" / "summary.csv"], tmp_path / "cohort")
+    record = json.loads((tmp_path / "cohort" / MERGE_RECORD).read_text())
+    assert [s["rows"] for s in record["sources"]] == [4, 1] and record["rows"] == 5
+    assert "merged_from" not in record["sources"][1]
+    inner = record["sources"][0]["merged_from"]
+    assert [(s["source"], s["rows"]) for s in inner["sources"]] == [(str(tmp_path / "cohort"), 2),
+                                                                     (str(tmp_path / "more"), 2)]
+    assert "merged_from" not in inner["sources"][0]  # (the first merge's sources were plain sweeps)
 
 
 def test_the_summary_table_keeps_every_column_or_refuses(tmp_path):
