@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
 # The GPU work of a session, in the few calls of the device tool (see ../shared/gpu/README.md).
 # The machine is given back 30 s after a call, so the calls follow each other at once:
-#   calls 1-6 (carry .gpu/aN): mkdir -p /tmp/wparts && cp .gpu/aN/part_* /tmp/wparts/
-#   call 7 (carry .gpu/b):  GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh main
-# (Warp's GPU build, ~79 MiB, in seven parts: ../shared/gpu/stage-warp writes two, re-split with
-#  `cat .gpu/a/part_* .gpu/b/part_* | split -n 7 -d -a 1 - part_` into a1..a6 and b, wheels in b,
-#  so that a call's carry plus the tree, which holds the partial runs' checkpoints, stays within
-#  64 MiB)
+#   calls 1-7 (carry .gpu/aN): mkdir -p /tmp/wparts && cp -r .gpu/aN/* /tmp/wparts/
+#   call 8 (carry .gpu/b):  GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh main
+# (Warp's GPU build, ~79 MiB, in eight parts: ../shared/gpu/stage-warp writes two; joined into one
+#  file and re-split with `split -n 8 -d -a 1 FILE part_` (split cannot size a pipe) into
+#  part_0..6 in a1..a7 and part_7 in b, the wheels (shapely) in a1/w, so that the last call's
+#  carry plus the tree, which holds the partial runs' checkpoints and grows with them, stays
+#  within 64 MiB: b is 9.9 MiB; the tree was 47.8 MiB on 2026-12-18)
 #   call 3..:               GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh poll 560
 # or, for the reference runs alone: REFS="shear oedometer" REF_WALL=540 ... gpu_session.sh refs
 # (SCENE:TAG runs a second case of a scene into TAG-reference; SET_TAG="--set key=value ..." adds
@@ -14,7 +15,7 @@
 # then ... gpu_session.sh resume (same warm machine) to continue them. A partial run of an earlier
 # session: call `stage-runs` (carry .gpu/runs), then CONTINUE="shear" ... gpu_session.sh continue
 # (NEW="brazilian" starts that reference beside it, RUN_TESTS=1 runs the CUDA tests beside both).
-# The batch of a lease (2026-12-18): a1..a6 (a few seconds each), then, carrying .gpu/b,
+# The batch of a lease (2026-12-18): a1..a7 (a few seconds each), then, carrying .gpu/b,
 #   TP_N="1000 16000 64000 250000" TP_T=150 TP_SAVE=1 COHORT_N=20 STAGES=1 ... bench   (the idle GPU first)
 #   TP_PLAIN=0 TP_COND=1 TP_GRAPH=64 TP_N_VAR="1000 16000" ... bench         (#14's graph variants)
 #   CONTINUE=shear RUN_TESTS=1 RESTART=1 AGREE=1 TESTS_T=300 REF_WALL=1500 MAIN_END=560 ... continue
@@ -50,10 +51,12 @@ setup() {
   cat /tmp/wparts/part_* .gpu/b/part_* > /tmp/warp.tar.xz || return 1
   mkdir -p /tmp/gpusite
   python3 -c "import tarfile; tarfile.open('/tmp/warp.tar.xz').extractall('/tmp/gpusite')" || return 1
-  python3 -m pip install -q --no-index --no-deps --target /tmp/gpusite .gpu/b/wheels/*.whl || return 1
-  if ls /tmp/wparts/w/*.whl >/dev/null 2>&1; then
-    python3 -m pip install -q --no-index --no-deps --target /tmp/gpusite /tmp/wparts/w/*.whl
-  fi
+  # the small wheels the machine lacks (shapely): in .gpu/a1/w since the eight-part split, in
+  # .gpu/b/wheels before it; at least one of the two must be there
+  local wheels
+  wheels=$(ls /tmp/wparts/w/*.whl .gpu/b/wheels/*.whl 2>/dev/null)
+  [ -n "$wheels" ] || { echo "setup: no wheels in /tmp/wparts/w or .gpu/b/wheels"; return 1; }
+  python3 -m pip install -q --no-index --no-deps --target /tmp/gpusite $wheels || return 1
 }
 
 install_tree() {  # the package-dir mapping of pyproject.toml, by copying (no pip, no .git there)
