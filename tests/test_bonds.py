@@ -154,6 +154,30 @@ def test_bonded_grain_at_rest_stays_exactly_at_rest(device):
     assert model.n_bonds == 12 * 4
 
 
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_tessellated_disc_bonds_every_face_at_both_ends_from_both_sides(device, seed):
+    """The quick Brazilian disc's Voronoi subgrains meet at triple junctions at every angle. With
+    nodes at the vertices only, each face two neighbours share is bonded by its two end nodes on
+    either side: four bonds a pair, none missing. A narrowphase prototype that tested "is P inside
+    its partner" also at the first step, when the bonds are made, lost 19 of the 4580 bonds (nodes
+    on triple junctions), and the disc broke at half its strength; this test fails on it
+    (docs/model.md, "Jumps at a partner's corner")."""
+    from gouge_warp.scenarios.brazilian import BrazilianScene
+    from gouge_warp.scenarios.runner import Runner
+
+    scene = BrazilianScene(BrazilianScene.configure("quick", None, dict(device=device, seed=seed)))
+    Runner(scene).build()
+    m = scene.model
+    assert len(m.bonds_missing) == 0 and m.n_bond_pairs > 1000
+    body_of_node = m.node_body_np[m.bond_node_np]
+    per_side = {}
+    for a, b in zip(body_of_node.tolist(), m.bond_partner_np.tolist()):
+        per_side[(a, b)] = per_side.get((a, b), 0) + 1
+    for a, b in m.bond_pairs_np.tolist():
+        assert (per_side.get((a, b), 0), per_side.get((b, a), 0)) == (2, 2), (a, b)
+    assert m.n_bonds == 4 * m.n_bond_pairs
+
+
 def test_damage_hand_built_case(device):
     """Three blocks in a row, bonded A-B and B-C; break A-B in tension."""
     b = ModelBuilder()
