@@ -162,6 +162,8 @@ def test_a_tessellated_disc_bonds_every_face_at_both_ends_from_both_sides(device
     its partner" also at the first step, when the bonds are made, lost 19 of the 4580 bonds (nodes
     on triple junctions), and the disc broke at half its strength; this test fails on it
     (docs/model.md, "Jumps at a partner's corner")."""
+    from collections import Counter
+
     from gouge_warp.scenarios.brazilian import BrazilianScene
     from gouge_warp.scenarios.runner import Runner
 
@@ -169,10 +171,7 @@ def test_a_tessellated_disc_bonds_every_face_at_both_ends_from_both_sides(device
     Runner(scene).build()
     m = scene.model
     assert len(m.bonds_missing) == 0 and m.n_bond_pairs > 1000
-    body_of_node = m.node_body_np[m.bond_node_np]
-    per_side = {}
-    for a, b in zip(body_of_node.tolist(), m.bond_partner_np.tolist()):
-        per_side[(a, b)] = per_side.get((a, b), 0) + 1
+    per_side = Counter(zip(m.node_body_np[m.bond_node_np].tolist(), m.bond_partner_np.tolist()))
     for a, b in m.bond_pairs_np.tolist():
         assert (per_side.get((a, b), 0), per_side.get((b, a), 0)) == (2, 2), (a, b)
     assert m.n_bonds == 4 * m.n_bond_pairs
