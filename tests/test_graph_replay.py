@@ -5,7 +5,7 @@ end in the same state (bit for bit on the CPU; on CUDA the binning atomics order
 differently in each run, so there to round-off). The run rebuilds its grid often and breaks
 most of its bonds, so the conditional node is taken and skipped many times."""
 
-from test_node_lists import _final, _same
+from test_node_lists import _final, _same, nudge
 from test_stability import _colliding_discs
 
 from gouge_warp.kernels.types import StatusEntry
@@ -17,10 +17,12 @@ WAYS = {"graph, conditional rebuild": dict(use_graph=True, conditional_rebuild=T
         "recorded launches": dict(use_graph=False)}
 
 
-def _run(device, **kw):
+def _run(device, nudged=False, **kw):
     model, duration = _colliding_discs(device)
     sim = Simulator(model, check_interval=100, **kw)
     state, control = model.state(), model.control()
+    if nudged:
+        nudge(state)
     n = int(duration / sim.dt)
     sim.run(state, control, n - 7)
     for _ in range(7):  # (single steps: the one-step graph)
@@ -35,8 +37,12 @@ def test_graph_and_recorded_launches_end_alike(device):
     assert int(state.status.numpy()[StatusEntry.REBUILDS]) > 10
     assert (~state.bond_intact.numpy()[: model.n_bonds].astype(bool)).mean() > 0.5
     ref = _final(model, state)
+    nudged = None
+    if device != "cpu":  # (the round-off reference: the first way again, one ulp apart)
+        n_model, _, n_state = _run(device, nudged=True, **WAYS["graph, conditional rebuild"])
+        nudged = _final(n_model, n_state)
     for name in ("graph, every launch", "graphs of 5 steps", "recorded launches"):
-        _same(device, ref, _final(runs[name][0], runs[name][2]))
+        _same(device, ref, _final(runs[name][0], runs[name][2]), nudged)
 
 
 def test_default_replay_is_the_graph_with_the_conditional_on_the_cpu_only(device):

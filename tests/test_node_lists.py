@@ -26,18 +26,37 @@ def _final(model, state):
                 gap=c.slot_gap.numpy(), events=state.event_bond.numpy()[: int(state.event_count.numpy()[0])])
 
 
-def _same(device, a, b):
+def nudge(state):
+    """One ulp more x-velocity for body 0: a change of the size that another summation order
+    makes, to measure how far a run carries round-off (the reference of `_same` on CUDA)."""
+    qd = state.body_qd.numpy()
+    qd[0, 0] = np.nextafter(qd[0, 0], np.inf)
+    state.body_qd.assign(qd)
+
+
+def _same(device, a, b, nudged=None):
+    """a and b end alike: bit for bit on the CPU and in every integer array; on CUDA each float
+    array within 100 times the largest difference that `nudged` (the run of a, one ulp apart at
+    the start) has from a, the round-off this run amplifies, or within rtol 1e-9 without it. A
+    missed or doubled contact moves a cascade by orders of magnitude more than either."""
     for key in a:
         if device == "cpu" or a[key].dtype.kind in "iu":
             assert np.array_equal(a[key], b[key]), key
-        else:
+        elif nudged is None:
             np.testing.assert_allclose(a[key], b[key], rtol=1e-9, atol=1e-12, err_msg=key)
+        else:
+            scale = np.abs(a[key] - nudged[key]).max(initial=0.0)
+            worst = np.abs(a[key] - b[key]).max(initial=0.0)
+            print(f"{key}: {worst:.3g} apart, round-off reference {scale:.3g}")
+            assert worst <= 100.0 * scale + 1e-12 * np.abs(a[key]).max(initial=0.0), key
 
 
-def _cascade(device, capacity, steps=None):
+def _cascade(device, capacity, steps=None, nudged=False):
     model, duration = _colliding_discs(device, options=ContactOptions(node_list_capacity=capacity))
     sim = Simulator(model, check_interval=100)
     state, control = model.state(), model.control()
+    if nudged:
+        nudge(state)
     sim.run(state, control, steps or int(duration / sim.dt))
     return model, sim, state, control
 
@@ -54,8 +73,12 @@ def test_lists_change_nothing_in_a_breakage_cascade(device):
     assert (counts[2] < 0).any() and (counts[2] >= 0).any()  # some nodes overflowed, some did not
     assert (counts[0] == -1).all()  # (no lists: every node reads its cell)
     ref = _final(model, state)
+    nudged = None
+    if device != "cpu":  # (the round-off reference: the run with lists of 16 again, one ulp apart)
+        n_model, _, n_state, _ = _cascade(device, 16, nudged=True)
+        nudged = _final(n_model, n_state)
     for cap in (2, 0):
-        _same(device, ref, _final(runs[cap][0], runs[cap][2]))
+        _same(device, ref, _final(runs[cap][0], runs[cap][2]), nudged)
 
 
 def test_lists_change_nothing_across_a_periodic_seam(device):
