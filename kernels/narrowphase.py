@@ -164,6 +164,7 @@ def build(precision: str, periodic: bool, batched: bool = False, slots: int = 4,
             n_items = wp.min(grid.cell_count[cell], grid.capacity)
         node_body = contour.node_body
         node_next = contour.node_next
+        node_prev = contour.node_prev
         kinematic = bodies.kinematic
         offset = frames.offset
         cand_score = cand.score
@@ -245,8 +246,46 @@ def build(precision: str, periodic: bool, batched: bool = False, slots: int = 4,
             if gap > det.detection:
                 continue
             facing = wp.dot(nrm, nv)
-            if facing >= scalar(0.0):
-                continue
+            if gap > scalar(0.0) or own_segment >= 0 or info.step_index[w] == 0:
+                # (P in front of S's line, an intact bond's own segment, and the first step's
+                # detection, which makes the bonds at the tessellation's shared vertices, corner
+                # on corner everywhere: the plain facing test. A gap of exactly zero is an
+                # overlap's limit and goes below, so that a node on B's corner is on B's side
+                # whichever sign round-off gives its gap.)
+                if facing >= scalar(0.0):
+                    continue
+            else:
+                # An overlap (P below S's line) is not filtered by facing, which would drop a
+                # loaded contact the moment S turns past 90 degrees from P's normal, whatever its
+                # gap, and let the node jump to a deeper side (docs/model.md "Jumps at a
+                # partner's corner"). S is dropped only as B's far side (more than 60 degrees
+                # from facing P), or when P is beside B's corner rather than inside B: in front
+                # of the line of a neighbouring side of S across a convex corner (B is convex
+                # there). A node exactly on B's corner is on B's side at zero gap: no force, the
+                # limit of its neighbours just inside and just outside.
+                if facing > scalar(0.5):
+                    continue
+                outside = int(0)
+                for side in range(2):
+                    s2 = node_prev[seg]
+                    if side == 1:
+                        s2 = node_next[seg]
+                    e2 = offset[node_next[s2]] - offset[s2]
+                    l2 = wp.length(e2)
+                    # only where B's corner between S and that side is convex (a wall's tooth
+                    # root is concave: P inside there is in front of the other side's line)
+                    turn = edge[0] * e2[1] - edge[1] * e2[0]
+                    if side == 0:
+                        turn = e2[0] * edge[1] - e2[1] * edge[0]
+                    if l2 > scalar(0.0) and turn > scalar(0.0):
+                        n2 = vec2(e2[1] / l2, -e2[0] / l2)
+                        d2 = vec2(qb[0] - qa[0], qb[1] - qa[1]) + offset[s2] - arm_a
+                        if wp.static(periodic):
+                            d2 = vec2(d2[0] - det.period * wp.round(d2[0] / det.period), d2[1])
+                        if -wp.dot(d2, n2) > scalar(0.0):
+                            outside = 1
+                if outside != 0:
+                    continue
             # Overlaps change by a tiny amount per step: a contact may deepen slowly, but a new
             # contact, or a known partner's gap jumping deeper, is B's far side seen through A (or
             # through a concave corner, or after P slid off the near segment), never a contact.

@@ -85,17 +85,25 @@ def test_normal_impact_two_blocks(device, gamma):
 
 
 @pytest.mark.parametrize("gamma", [0.0, 0.3])
-def test_normal_impact_on_wall(device, gamma):
+@pytest.mark.parametrize("shift", [0.0, 1e-9, 1e-6])
+def test_normal_impact_on_wall(device, gamma, shift):
+    """A block lands flat on a wall whose nodes (spacing A) line up with its corners, or are
+    shifted from them by shift * A (2e-14 m, 2e-11 m: far less than the overlap, ~3e-9 m). Only
+    the block's two corners push. A wall node at a corner lies on the block's side, whose gap (0)
+    is the smallest |gap| it has, and it carries no force: the limit of a node just inside the
+    corner's line (on the side, at a gap of -shift * A) and of one just outside (no contact).
+    Before 2026-12-22 the facing test dropped that side at exactly 90 degrees, so the aligned
+    wall nodes pushed on the face (4 k_n L_c) and the same block shifted by 2e-14 m lasted 1.22x
+    longer than aligned (docs/model.md, "Jumps at a partner's corner")."""
     v = 0.5
     b = ModelBuilder()
-    b.add_body(rect(0, A / 2 + 0.02 * A, A, A), velocity=(0, -v))
-    # the wall's nodes (spacing A) line up with the block's corners
+    b.add_body(rect(shift * A, A / 2 + 0.02 * A, A, A), velocity=(0, -v))
     b.add_wall(rect(0, -A / 2, 5 * A, A))
     opts = ContactOptions(wall_node_spacing=A)
     model, sim, state, control = make(b, device, dt_safety=0.05, options=opts, k_n=K, k_t=K, gamma=gamma, mu_p=0.0)
     m = model.body_mass_np[0]
-    lc = A / 2
-    t_c, e, _ = spring_dashpot(m, 4 * K * lc, 4 * 2 * gamma * math.sqrt(m * K * lc))
+    lc = A / 2  # each corner counts the half of the face whose other end also touches the wall
+    t_c, e, _ = spring_dashpot(m, 2 * K * lc, 2 * 2 * gamma * math.sqrt(m * K * lc))
 
     def gap(s):
         return s.body_q.numpy()[0, 1] - A / 2
@@ -179,7 +187,10 @@ def test_block_on_incline(device, theta_deg, mu):
 
 
 def test_column_at_rest_under_gravity(device):
-    """A stack of blocks on a wall: each interface carries the weight above it."""
+    """A stack of blocks on a wall: each interface carries the weight above it. Between two
+    blocks the four corners push (two per pass, L_c = a/2 each: stiffness 2 k a); on the wall
+    only the bottom block's two corners do (k a): the wall's nodes under them sit on the block's
+    sides at zero gap (docs/model.md, "a node exactly on B's corner")."""
     g, k, a = 1000.0, 1e12, 1e-3
     n = 3
     b = ModelBuilder(gravity=(0.0, -g))
@@ -203,4 +214,5 @@ def test_column_at_rest_under_gravity(device):
         bottom_i = q[i, 1] - a / 2
         top_below = -0.0 if i == 0 else q[below, 1] + a / 2
         overlap = top_below - bottom_i
-        assert overlap == pytest.approx(weight * (n - i) / (2 * k * a), rel=1e-2)
+        stiffness = k * a if i == 0 else 2 * k * a
+        assert overlap == pytest.approx(weight * (n - i) / stiffness, rel=1e-2)

@@ -70,11 +70,12 @@ def _assert_same_state(ref: dict, got: dict, device: str):
 
 
 def test_restart_is_exact(device, tmp_path):
-    n = 100
+    # (the bonds break at steps 20, 21 and 32: the checkpoint at 25 has some broken, some not)
+    n, m = 25, 175
     model, sim, state, control = bonded_scene(device)
-    _run_with_drive_change(sim, state, control, n, n)
+    _run_with_drive_change(sim, state, control, n, m)
     reference = state.arrays()
-    assert reference["event_count"][0] > 0 and reference["step_index"][0] == 2 * n
+    assert reference["event_count"][0] > 0 and reference["step_index"][0] == n + m
 
     model, sim, state, control = bonded_scene(device)
     _run_with_drive_change(sim, state, control, n, 0)
@@ -88,7 +89,7 @@ def test_restart_is_exact(device, tmp_path):
     extra = ck.restore(model, state, control, ckpt)
     assert extra == {"phase": "test"} and ckpt["step"] == n
     sim = Simulator(model, dt=ckpt["dt"], check_interval=50)
-    sim.run(state, control, n)
+    sim.run(state, control, m)
     _assert_same_state(reference, state.arrays(), device)
 
 

@@ -21,9 +21,11 @@ A = 20e-6  # hexagon size, m (as in test_stability)
 
 def _final(model, state):
     c = state.contacts
+    n = int(state.event_count.numpy()[0])
     return dict(q=state.body_q.numpy(), qd=state.body_qd.numpy(), intact=state.bond_intact.numpy(),
                 partner=c.slot_partner.numpy(), tangential=c.slot_tangential.numpy(), fn=c.slot_fn.numpy(),
-                gap=c.slot_gap.numpy(), events=state.event_bond.numpy()[: int(state.event_count.numpy()[0])])
+                gap=c.slot_gap.numpy(),
+                events=np.stack([state.event_step.numpy()[:n], state.event_bond.numpy()[:n]], axis=1))
 
 
 def nudge(state):
@@ -35,12 +37,17 @@ def nudge(state):
 
 
 def _same(device, a, b, nudged=None):
-    """a and b end alike: bit for bit on the CPU and in every integer array; on CUDA each float
+    """a and b end alike: bit for bit on the CPU and in every integer array (on CUDA the log of
+    broken bonds step by step, in any order within a step); on CUDA each float
     array within 100 times the largest difference that `nudged` (the run of a, one ulp apart at
     the start) has from a, the round-off this run amplifies, or within rtol 1e-9 without it. A
     missed or doubled contact moves a cascade by orders of magnitude more than either."""
     for key in a:
-        if device == "cpu" or a[key].dtype.kind in "iu":
+        if key == "events" and device != "cpu":
+            # (the breaks of one step are logged in the order of the threads' atomics: compare
+            # each step's set of broken bonds)
+            assert np.array_equal(*(e[np.lexsort((e[:, 1], e[:, 0]))] for e in (a[key], b[key]))), key
+        elif device == "cpu" or a[key].dtype.kind in "iu":
             assert np.array_equal(a[key], b[key]), key
         elif nudged is None:
             np.testing.assert_allclose(a[key], b[key], rtol=1e-9, atol=1e-12, err_msg=key)

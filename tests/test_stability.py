@@ -239,6 +239,25 @@ def test_fast_impact_bounces_without_tunnelling_or_energy_gain(device, case, gam
         assert e1 < e0
 
 
+@pytest.mark.parametrize("tilt", [1e-4, 1e-3, 1e-2, 3e-2])
+def test_a_slightly_tilted_landing_keeps_its_energy(device, tilt):
+    """The face-on-wall impact with the square turned by a small tilt (rad), undamped and
+    frictionless. With the law before 2026-12-22 it gained 14 to 48 % at dt_safety 0.05 and as
+    much at 0.2: a wall node just inside the square's corner lost the shallow side it was on to
+    the facing test and its contact jumped to the deep bottom (benchmarks/tilted_landing.py,
+    docs/model.md "Jumps at a partner's corner"). A law with a potential loses or gains only the
+    integrator's error, which shrinks with dt: within 0.5 % at dt_safety 0.05."""
+    b = ModelBuilder()
+    b.add_body(_drop_onto(rect(0, 0, A, A, tilt), 0.0, 0.0), velocity=(0.0, -100.0), name="projectile")
+    b.add_wall(IMPACTS["face on wall"][0], name="target")
+    model, sim, state, control = make(b, device, dt_safety=0.05, gamma=0.0, mu_p=0.0)
+    e0 = kinetic_energy(model, state)
+    sim.run(state, control, int(1200 * 0.7 / 0.05))  # in, bounce and out (~0.6 us)
+    assert -float(state.min_gap.numpy()[0]) > 1e-8  # there was a real contact
+    assert not state.contacts.slot_fn.numpy().any()  # and it is over
+    assert kinetic_energy(model, state) == pytest.approx(e0, rel=5e-3)
+
+
 @pytest.mark.parametrize("case", ["face on wall", "corner on tooth tip"])
 def test_impact_too_fast_to_resolve_stops_instead_of_tunnelling(device, case):
     target, projectile = IMPACTS[case]
