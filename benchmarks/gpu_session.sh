@@ -20,7 +20,7 @@
 #   TP_PLAIN=0 TP_COND=1 TP_GRAPH=64 TP_N_VAR="1000 16000" ... bench         (#14's graph variants)
 #   CONTINUE=shear RUN_TESTS=1 RESTART=1 AGREE=1 TESTS_T=300 REF_WALL=1500 MAIN_END=560 ... continue
 #   ... resume (MAIN_END to what the budget leaves), each ending with the newest checkpoint, which
-#   goes into docs/results/shear-reference-partial/checkpoints/ on main with the run file;
+#   goes into docs/results/shear-reference-gpu-partial/checkpoints/ on main with the run file;
 #   ... bonded (the 1e6 bonded packing and the bandwidth floor, ~6-9 min) when a lease has time.
 # Costs measured on an H100
 # (old law, RESULTS.md): shear reference ~15 min, oedometer ~4 min, Brazilian at 1 mm/s ~14 min,
@@ -235,7 +235,7 @@ case "${1:-main}" in
       # STAGES=1: each stage's time on the reference gouge's real state (the committed partial
       # run's newest checkpoint) and on the quick disc (benchmarks/stage_times.py; #14's profile)
       if [ -n "${STAGES:-}" ]; then
-        { timeout 120 python3 benchmarks/stage_times.py --run docs/results/shear-reference-partial --device $DEV \
+        { timeout 120 python3 benchmarks/stage_times.py --run docs/results/shear-reference-gpu-partial --device $DEV \
             --steps 200 --repeats 200
           timeout 60 python3 benchmarks/stage_times.py --scene brazilian --device $DEV --steps 2000 --repeats 500
         } > "$LOGS/stages.log" 2>&1
@@ -273,7 +273,10 @@ case "${1:-main}" in
     install_tree && env_on
     for name in ${CONTINUE-shear}; do  # (CONTINUE="" continues nothing)
       r="$RUNS/$name-reference"
-      src=docs/results/$name-reference-partial; [ -d "$src" ] || src=docs/results/$name-reference-gpu-partial
+      # (the first of the two folders that holds a checkpoint: since 2026-12-22 the shear's
+      # -partial is the old law's run, without one, and -gpu-partial the inside-test law's)
+      src=docs/results/$name-reference-partial
+      [ -d "$src/checkpoints" ] || src=docs/results/$name-reference-gpu-partial
       if [ ! -d "$r/checkpoints" ] && [ -d "$src/checkpoints" ] && [ -f "$src/run.h5" ]; then
         # (since 2026-12-18 the partial folder on main holds its newest checkpoint and run file:
         # a checkpoint kept only in the git-ignored .gpu/runs was lost with its checkout)

@@ -3,7 +3,7 @@ the packing of throughput.py or the Brazilian disc, from the stage modules' own 
 
     python benchmarks/stage_times.py --n 4000 16000 [--repeats 200] [--device cpu]
     python benchmarks/stage_times.py --scene brazilian [--preset quick]
-    python benchmarks/stage_times.py --run docs/results/shear-reference-partial --steps 200
+    python benchmarks/stage_times.py --run docs/results/shear-reference-gpu-partial --steps 200
 
 After ``--steps`` steps (1000: the packing pressed into contact) each stage's launches are
 replayed ``repeats`` times on the same state (``--run DIR``: a run folder's scene from its

@@ -1,0 +1,62 @@
+"""The reference gouge's friction, compaction and damage against shear displacement under the
+contact law it began with (docs/results/shear-reference-partial: CPU, stopped at 1.52 mm) and under
+the inside-test law of 9d4b6f9 (docs/results/shear-reference-gpu-partial: an H100), one figure,
+plus the new run's own four plots (it was packed while running, before it drew them).
+
+    python docs/plot_shear_reference_laws.py      # writes docs/img/shear_reference_laws.png
+"""
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from gouge_warp.io.plots import plot_curves  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent
+RUNS = {"law it began with (CPU)": ROOT / "results/shear-reference-partial",
+        "inside-test law, 9d4b6f9 (H100)": ROOT / "results/shear-reference-gpu-partial"}
+SHEAR = 3  # the shear phase's index in series.csv
+
+
+def shear_rows(folder: Path) -> dict[str, np.ndarray]:
+    d = np.genfromtxt(folder / "series.csv", delimiter=",", names=True)
+    return {k: d[k][d["phase"] == SHEAR] for k in d.dtype.names} | {"all": d}
+
+
+def main() -> None:
+    fig, axes = plt.subplots(3, 1, figsize=(7, 8), dpi=120, sharex=True)
+    for label, folder in RUNS.items():
+        d = shear_rows(folder)
+        x = d["shear_displacement"] * 1e3
+        axes[0].plot(x, d["friction"], lw=0.8, label=label)
+        axes[1].plot(x, d["compaction"], lw=1.2, label=label)
+        axes[2].plot(x, d["damage_relative"], lw=1.2, label=label)
+    for ax, name in zip(axes, ("friction tau/sigma_N", "compaction", "damage since shear start")):
+        ax.set_ylabel(name)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    axes[2].set_xlabel("shear displacement (mm)")
+    fig.suptitle("reference gouge (70 grains, 40 MPa, 1 m/s): two contact laws")
+    fig.tight_layout()
+    fig.savefig(ROOT / "img/shear_reference_laws.png")
+    new = RUNS["inside-test law, 9d4b6f9 (H100)"]
+    d = shear_rows(new)
+    x = d["shear_displacement"] * 1e3
+    plot_curves(new / "friction.png", x, {"friction tau/sigma_N": d["friction"]}, xlabel="shear displacement (mm)",
+                title="macroscopic friction")
+    plot_curves(new / "compaction.png", x, {"compaction": d["compaction"]}, xlabel="shear displacement (mm)",
+                title="compaction (thickness loss / thickness at shear start)")
+    plot_curves(new / "damage.png", x, {"damage (absolute)": d["damage"], "damage (since shear start)": d["damage_relative"]},
+                xlabel="shear displacement (mm)", title="average subgrain damage")
+    a = d["all"]
+    plot_curves(new / "servo.png", a["time"], {"normal stress (MPa)": a["normal_stress"] / 1e6,
+                                              "target (MPa)": a["target_stress"] / 1e6}, xlabel="time (s)",
+                title="normal-stress servo")
+
+
+if __name__ == "__main__":
+    main()
