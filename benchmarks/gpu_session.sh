@@ -22,6 +22,10 @@
 #   ... resume (MAIN_END to what the budget leaves), each ending with the newest checkpoint, which
 #   goes into docs/results/shear-reference-gpu-partial/checkpoints/ on main with the run file;
 #   ... bonded (the 1e6 bonded packing and the bandwidth floor, ~6-9 min) when a lease has time.
+# The next lease (from 2026-12-22): a1..a7, then CONTINUE=shear RUN_TESTS=1 TESTS_T=420
+#   REF_WALL=900 MAIN_END=540 ... continue (the inside-test law's reference from its 1.47 mm
+#   checkpoint, ~10 min alone, and the whole CUDA half of the tests beside it: with a run
+#   beside them they took over 240 s), then ... resume to pack it, then TP_N=... ... bench.
 # Costs measured on an H100
 # (old law, RESULTS.md): shear reference ~15 min, oedometer ~4 min, Brazilian at 1 mm/s ~14 min,
 # each alone; with 30 device minutes a lease holds the shear and the oedometer (refs, then one
@@ -68,6 +72,13 @@ install_tree() {  # the package-dir mapping of pyproject.toml, by copying (no pi
   # from a copy of the tree whose gouge_warp is the installed package.
   rm -rf /tmp/tree && cp -r . /tmp/tree && rm -rf /tmp/tree/gouge_warp \
     && ln -s /tmp/pkg/gouge_warp /tmp/tree/gouge_warp && cd /tmp/tree
+}
+
+cuda_tests() {  # LOGNAME: the CUDA half of the tests (TEST_FILES, default all of tests/), within
+  # TESTS_T; -s keeps what the tests print (the cascade comparisons print their round-off reference)
+  GOUGE_WARP_TEST_DEVICES=$DEV timeout $TESTS_T python3 -m pytest -q -s -p no:cacheprovider -k cuda \
+    --tb=short -rf ${TEST_FILES:-tests/} > "$LOGS/$1.log" 2>&1
+  echo "$1 rc=$? at $(elapsed) s"; grep -E "passed|failed|FAILED|apart, round-off" "$LOGS/$1.log" | tail -n 20
 }
 
 throughput_run() {  # LOGNAME "EXTRA ARGS" [N...]: the hexagon throughput at TP_N (or the Ns given),
@@ -206,6 +217,10 @@ case "${1:-main}" in
         --set max_wall_time_s=$REF_WALL --out $RUNS/$r-reference --quiet > $RUNS/$r.out 2>&1" < /dev/null > /dev/null 2>&1 &
     done
     start_sweeps
+    # RUN_TESTS=1 (TEST_FILES="tests/test_x.py ..."): CUDA tests beside the runs, inside this
+    # call's MAIN_END, which counts from this script's start (a test command chained before the
+    # script is not counted, and ran a call into its limit before it packed, 2026-12-22)
+    [ -n "${RUN_TESTS:-}" ] && cuda_tests tests_resume
     sleep 2; wait_until "${MAIN_END:-560}"
     progress; pack; pack_checkpoints ;;
   check|tests|bench|bonded)
@@ -315,11 +330,7 @@ case "${1:-main}" in
     sleep 2
     # RUN_TESTS=1: the CUDA tests beside the runs (their log comes back in logs.tgz); RESTART=1:
     # then the CUDA restart tolerance (benchmarks/restart_tolerance.py)
-    if [ -n "${RUN_TESTS:-}" ]; then
-      GOUGE_WARP_TEST_DEVICES=$DEV timeout $TESTS_T python3 -m pytest -q -p no:cacheprovider -k cuda tests/ \
-        --tb=short -rf > "$LOGS/tests.log" 2>&1
-      echo "tests rc=$? at $(elapsed) s"; tail -n 12 "$LOGS/tests.log"
-    fi
+    [ -n "${RUN_TESTS:-}" ] && cuda_tests tests
     if [ -n "${RESTART:-}" ]; then
       timeout $RESTART_T python3 benchmarks/restart_tolerance.py --device $DEV > "$LOGS/restart.log" 2>&1
       echo "restart tolerance rc=$? at $(elapsed) s"; tail -n 14 "$LOGS/restart.log"
