@@ -13,7 +13,14 @@ but the device and the run's provenance) and reports:
 
 On the CPU two runs are bit-identical; CUDA sums contact forces with float64 atomics in no fixed
 order, so the two devices agree only to round-off at first, and a chaotic phase (bonds breaking
-at the peak, grains rearranging) amplifies it. Appends a record with ``benchmark``
+at the peak, grains rearranging) amplifies it.
+
+It also compares the two runs' samples, the model tables of their run.h5 files (positions,
+contour nodes, bond points): two machines may generate a scene's sample differently (another
+numpy), and then the runs measure that, not the device. On 2026-12-22 the small shear preset
+made on an H100 machine had its subgrains up to 5.2e-7 m from this machine's (their areas equal
+to 1e-14), and the two runs parted from their first record. The script says so, and the record
+holds the largest difference (`sample_max_difference_m`). Appends a record with ``benchmark``
 "device_agreement" to benchmarks/results/device_agreement.json.
 """
 
@@ -38,6 +45,30 @@ def _series(run: Path) -> dict[str, np.ndarray]:
     names = (run / "series.csv").read_text().splitlines()[0].split(",")
     data = np.loadtxt(run / "series.csv", delimiter=",", skiprows=1, ndmin=2)
     return {n: data[:, k] for k, n in enumerate(names)}
+
+
+# the run file's model tables that place the sample in space (m); the rest are counts and indices
+SAMPLE_TABLES = ("body_position0", "node_local", "bond_position0")
+
+
+def sample_difference(a: Path, b: Path) -> float | None:
+    """The largest difference (m) between the placing tables of two run folders' run.h5 files;
+    inf when their shapes differ (another sample), None when either has no run file."""
+    import h5py
+
+    if not ((a / "run.h5").exists() and (b / "run.h5").exists()):
+        return None
+    worst = 0.0
+    with h5py.File(a / "run.h5", "r") as fa, h5py.File(b / "run.h5", "r") as fb:
+        for name in SAMPLE_TABLES:
+            if name not in fa["model"] or name not in fb["model"]:
+                continue
+            x, y = fa["model"][name][()], fb["model"][name][()]
+            if x.shape != y.shape:
+                return float("inf")
+            if x.size:
+                worst = max(worst, float(np.abs(x - y).max()))
+    return worst
 
 
 def compare(a: Path, b: Path) -> dict:
@@ -73,7 +104,8 @@ def compare(a: Path, b: Path) -> dict:
         over = np.nonzero(rel > 1e-6)[0]
         columns[name] = {"max_relative": float(rel.max()) if n else 0.0,
                          "first_record_over_1e-6": int(over[0]) if len(over) else None}
-    return dict(run_a=str(a), run_b=str(b), device_a=ca.get("device_description"), device_b=cb.get("device_description"),
+    return dict(run_a=str(a), run_b=str(b), sample_max_difference_m=sample_difference(a, b),
+                device_a=ca.get("device_description"), device_b=cb.get("device_description"),
                 commit_a=ca.get("code_commit"), commit_b=cb.get("code_commit"), records_a=len(next(iter(ra.values()))),
                 records_b=len(next(iter(rb.values()))), records_compared=n, summary=summary, series=columns)
 
@@ -88,6 +120,15 @@ def main() -> int:
     out = compare(args.run_a, args.run_b)
     print(f"{out['device_a']} vs {out['device_b']} (commits {out['commit_a']}, {out['commit_b']}); "
           f"{out['records_compared']} records compared ({out['records_a']} and {out['records_b']})")
+    gap = out["sample_max_difference_m"]
+    if gap is None:
+        print("samples: not compared (a run folder without run.h5)")
+    elif gap > 0:
+        print(f"samples DIFFER: positions up to {gap:.3g} m apart. The runs start from different samples "
+              "(made on two machines?), so what follows measures the sample, not the device: run both "
+              "from one sample (resume the same checkpoint on each device)")
+    else:
+        print("samples: identical (positions, contour nodes and bond points to the last bit)")
     print(f"{'summary value':34s} {'A':>14s} {'B':>14s} {'relative':>10s}")
     for k, v in out["summary"].items():
         print(f"{k:34s} {v['a']:14.7g} {v['b']:14.7g} {v['relative']:10.2e}")
