@@ -38,7 +38,7 @@ from common import append_records, base_record  # noqa: E402
 
 # configuration keys that may differ between the two runs: the device and the run's provenance
 PROVENANCE = {"device", "device_resolved", "device_description", "code_commit", "warp_version", "python", "host",
-              "max_wall_time_s", "checkpoint_every_s"}
+              "libraries", "max_wall_time_s", "checkpoint_every_s"}
 
 
 def _series(run: Path) -> dict[str, np.ndarray]:

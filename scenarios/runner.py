@@ -183,7 +183,7 @@ class Runner:
         return dict(scene.config) | dict(
             scene=scene.name, code_version=__version__, code_commit=code_commit(), device_resolved=scene.device,
             device_description=device_description(scene.device), warp_version=wp.__version__,
-            python=platform.python_version(), host=platform.node(),
+            python=platform.python_version(), host=platform.node(), libraries=_library_versions(),
             units={p.name: p.unit for p in scene.params()},
         )
 
@@ -372,6 +372,17 @@ def run_scene(scene, out: str | Path, progress: bool | None = None) -> dict:
 # run control only: the physics is the saved one. The device may change (a run started on a CPU
 # core goes on on a GPU, or back): it moves the result only by the order of the atomics.
 RESUME_OVERRIDES = ("max_wall_time_s", "max_steps", "checkpoint_every_s", "device")
+
+
+def _library_versions() -> dict:
+    """The versions of the libraries that make a scene's sample (a seed gives another sample
+    under another numpy or scipy: the small shear preset made on a GPU machine, Python 3.12,
+    placed its subgrains up to 5.4e-7 m from this machine's, 2026-12-22)."""
+    import numpy
+    import scipy
+    import shapely
+
+    return dict(numpy=numpy.__version__, scipy=scipy.__version__, shapely=shapely.__version__)
 
 
 def scene_from_folder(run_dir: Path, overrides: dict | None = None):

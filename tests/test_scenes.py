@@ -24,6 +24,7 @@ def test_brazilian_products(tmp_path):
         assert key in summary
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["seed"] == 0 and cfg["scene"] == "brazilian" and "code_version" in cfg and "device_description" in cfg
+    assert set(cfg["libraries"]) == {"numpy", "scipy", "shapely"}  # (a seed's sample depends on them)
     header = (out / "series.csv").read_text().splitlines()[0].split(",")
     assert {"time", "axial_strain", "sigma_eq", "damage"} <= set(header)
     for name in ("stress_strain.png", "damage_strain.png", "disc_final.png", "run.h5", "snapshots.pvd", "run.log"):
