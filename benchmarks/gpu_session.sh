@@ -7,7 +7,8 @@
 #  file and re-split with `split -n 8 -d -a 1 FILE part_` (split cannot size a pipe) into
 #  part_0..6 in a1..a7 and part_7 in b, the wheels (shapely) in a1/w, so that the last call's
 #  carry plus the tree, which holds the partial runs' checkpoints and grows with them, stays
-#  within 64 MiB: b is 9.9 MiB; the tree was 47.8 MiB on 2026-12-18)
+#  within 64 MiB: b is 9.9 MiB; the tree was 47.8 MiB on 2026-12-18, 52.9 MiB on 2026-12-22: 62.7 MiB with b, so a second
+#  committed checkpoint of ~12 MB no longer fits)
 #   call 3..:               GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh poll 560
 # or, for the reference runs alone: REFS="shear oedometer" REF_WALL=540 ... gpu_session.sh refs
 # (SCENE:TAG runs a second case of a scene into TAG-reference; SET_TAG="--set key=value ..." adds
