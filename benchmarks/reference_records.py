@@ -30,6 +30,31 @@ BENCHMARK = {"brazilian": "brazilian_reference", "shear": "gouge_reference", "oe
 from gouge_warp.scenarios.run_status import log_segments as segments  # noqa: E402
 
 
+def _from_checkpoint(folder: Path, rec: dict) -> dict:
+    """The record of a run folder packed while its run was still going (no summary, no segment
+    that stopped): its newest checkpoint's step, simulated time and the run's wall time up to it."""
+    import h5py
+
+    from gouge_warp.io.checkpoint import latest_checkpoint
+    from gouge_warp.scenarios.run_status import checkpoint_clock
+
+    newest = latest_checkpoint(folder)
+    clock = checkpoint_clock(newest) if newest is not None else None
+    if clock is None:
+        raise ValueError(f"{folder}: no summary.json, no segment that stopped at its wall-time limit and no "
+                         "checkpoint with its clock")
+    step, wall, _ = clock
+    with h5py.File(newest, "r") as f:
+        t = float(f.attrs["time"])
+    rec |= dict(finished=False, steps=step, simulated_time_s=t, wall_time_s=wall,
+                wall_time_from=f"the run's wall time at its newest checkpoint, {newest.name} (the folder was "
+                               "packed while the run went on)")
+    rec["steps_per_s"] = step / wall
+    if rec["n_subgrains"]:
+        rec["subgrain_steps_per_s"] = rec["steps_per_s"] * rec["n_subgrains"]
+    return rec
+
+
 def record(folder: Path) -> dict:
     cfg = json.loads((folder / "config.json").read_text())
     scene = cfg.get("scene")
@@ -52,7 +77,7 @@ def record(folder: Path) -> dict:
     else:
         done = [g for g in segs if "end_step" in g]
         if not done:
-            raise ValueError(f"{folder}: no summary.json and no segment that stopped at its wall-time limit")
+            return _from_checkpoint(folder, rec)
         # (a segment that stopped on an error has no timestamp at its end: its steps count, its
         # time is unknown, so the rate is that of the segments that stopped at their limit)
         for g in done:  # the exception's message, from the traceback after the failed line

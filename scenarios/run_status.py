@@ -144,7 +144,7 @@ def describe(run_dir: str | Path) -> dict:
     return out
 
 
-def _checkpoint_clock(path: Path) -> tuple[int, float, int] | None:
+def checkpoint_clock(path: Path) -> tuple[int, float, int] | None:
     """(step, the run's wall time so far in s, series rows) a checkpoint was written at, from its
     attributes alone; None for a checkpoint without them (or unreadable)."""
     import h5py
@@ -162,7 +162,7 @@ def _rate(older: Path, newer: Path, series: Path, progress: dict) -> dict | None
     second of its own wall time (the segments' time, not the calendar's: a stopped run's pause
     does not count; a segment's build does), and, at that rate, the wall time its target is away. None when the two
     cannot tell (the same wall time, or rows the series lacks)."""
-    a, b = _checkpoint_clock(older), _checkpoint_clock(newer)
+    a, b = checkpoint_clock(older), checkpoint_clock(newer)
     if a is None or b is None or b[1] <= a[1] or b[0] <= a[0]:
         return None
     with open(series, newline="") as f:

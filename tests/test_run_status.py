@@ -57,6 +57,31 @@ def test_a_log_without_an_end_line_and_a_free_lock_reads_as_killed(tmp_path):
     assert describe(tmp_path / "cut")["state"] == "running or killed"
 
 
+def test_the_speed_record_of_a_run_packed_while_it_ran_comes_from_its_newest_checkpoint(tmp_path):
+    """benchmarks/reference_records.py on a folder copied off a machine mid-run (the H100 shear
+    reference, 2026-12-22): no summary and no segment that stopped, so its steps and wall time
+    are its newest checkpoint's."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import reference_records
+
+    run_scene(micro(max_wall_time_s=1e-6), tmp_path / "cut", progress=False)
+    log = tmp_path / "cut" / "run.log"
+    log.write_text("".join(l for l in log.read_text().splitlines(True) if "stopped at" not in l))
+    newest = list_checkpoints(tmp_path / "cut")[-1]
+    with h5py.File(newest, "r") as f:
+        step, wall = int(f.attrs["step"]), json.loads(f.attrs["extra_json"])["wall_time_before_s"]
+    rec = reference_records.record(tmp_path / "cut")
+    assert not rec["finished"] and rec["steps"] == step > 0 and rec["wall_time_s"] == wall > 0
+    assert rec["steps_per_s"] == pytest.approx(step / wall) and newest.name in rec["wall_time_from"]
+    assert not (tmp_path / "cut" / "summary.json").exists()
+    shutil.rmtree(tmp_path / "cut" / "checkpoints")
+    with pytest.raises(ValueError, match="no checkpoint with its clock"):
+        reference_records.record(tmp_path / "cut")
+
+
 def test_status_of_a_folder_that_is_not_a_run(tmp_path, capsys):
     assert main(["status", str(tmp_path)]) == 2
     assert "not a run folder (no config.json)" in capsys.readouterr().err
