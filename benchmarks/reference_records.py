@@ -46,13 +46,9 @@ def _from_checkpoint(folder: Path, rec: dict) -> dict:
     step, wall, _ = clock
     with h5py.File(newest, "r") as f:
         t = float(f.attrs["time"])
-    rec |= dict(finished=False, steps=step, simulated_time_s=t, wall_time_s=wall,
-                wall_time_from=f"the run's wall time at its newest checkpoint, {newest.name} (the folder was "
-                               "packed while the run went on)")
-    rec["steps_per_s"] = step / wall
-    if rec["n_subgrains"]:
-        rec["subgrain_steps_per_s"] = rec["steps_per_s"] * rec["n_subgrains"]
-    return rec
+    return rec | dict(finished=False, steps=step, simulated_time_s=t, wall_time_s=wall,
+                      wall_time_from=f"the run's wall time at its newest checkpoint, {newest.name} (the folder "
+                                     "was packed while the run went on)")
 
 
 def record(folder: Path) -> dict:
@@ -74,10 +70,10 @@ def record(folder: Path) -> dict:
                     run_device=s.get("device", rec["run_device"]),
                     products={k: v for k, v in s.items() if isinstance(v, (int, float, bool)) and k not in
                               ("steps", "wall_time_s")})
+    elif not any("end_step" in g for g in segs):
+        rec = _from_checkpoint(folder, rec)
     else:
         done = [g for g in segs if "end_step" in g]
-        if not done:
-            return _from_checkpoint(folder, rec)
         # (a segment that stopped on an error has no timestamp at its end: its steps count, its
         # time is unknown, so the rate is that of the segments that stopped at their limit)
         for g in done:  # the exception's message, from the traceback after the failed line

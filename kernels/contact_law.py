@@ -383,8 +383,8 @@ def build(precision: str, bonded: bool, batched: bool = False, slots: int = 4):
                     sb = cand_segment[slot]
                     len_b = seg_length[sb]
                     xi_b = cand_xi[slot]
-                    e_b = frames_offset[contour.node_next[sb]] - frames_offset[sb]
                     s_next = contour.node_next[sb]
+                    e_b = frames_offset[s_next] - frames_offset[sb]
                     e_n = frames_offset[contour.node_next[s_next]] - frames_offset[s_next]
                     if seg_length[s_next] > zero and wp.dot(e_b, e_n) > zero:
                         if wp.abs(e_b[0] * e_n[1] - e_b[1] * e_n[0]) <= scalar(1e-9) * len_b * seg_length[s_next]:
@@ -392,7 +392,7 @@ def build(precision: str, bonded: bool, batched: bool = False, slots: int = 4):
                     s_prev = contour.node_prev[sb]
                     e_p = frames_offset[sb] - frames_offset[s_prev]
                     if seg_length[s_prev] > zero and wp.dot(e_b, e_p) > zero:
-                        if wp.abs(e_b[0] * e_p[1] - e_b[1] * e_p[0]) <= scalar(1e-9) * seg_length[sb] * seg_length[s_prev]:
+                        if wp.abs(e_b[0] * e_p[1] - e_b[1] * e_p[0]) <= scalar(1e-9) * len_b * seg_length[s_prev]:
                             len_b = len_b + seg_length[s_prev]
                             xi_b = xi_b + seg_length[s_prev]
                     fw_pn, fw_pt, fw_qn, fw_qt = wedge_forces(-gap, wp.dot(pq, n), wp.dot(pq, tang), xi_b,
