@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # The GPU work of a session, in the few calls of the device tool (see ../shared/gpu/README.md).
 # The machine is given back 30 s after a call, so the calls follow each other at once:
-#   calls 1-7 (carry .gpu/aN): mkdir -p /tmp/wparts && cp -r .gpu/aN/* /tmp/wparts/
-#   call 8 (carry .gpu/b):  GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh main
+#   calls 1-8 (carry .gpu/aN, N = 0..7): mkdir -p /tmp/wparts && cp -r .gpu/aN/* /tmp/wparts/
+#   call 9 (carry .gpu/b):  GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh main
 # (Warp's GPU build, ~79 MiB, in eight parts: ../shared/gpu/stage-warp writes two; joined into one
 #  file and re-split with `split -n 8 -d -a 1 FILE part_` (split cannot size a pipe) into
-#  part_0..6 in a1..a7 and part_7 in b, the wheels (shapely) in a1/w, so that the last call's
+#  part_0..6 in a1..a7 and part_7 in b, the wheels (shapely) in a0/w, a call of their own since
+#  2026-12-22: a1 with the wheel, 12.2 MiB, plus the tree was refused as over 64 MiB), so that the last call's
 #  carry plus the tree, which holds the partial runs' checkpoints and grows with them, stays
 #  within 64 MiB: b is 9.9 MiB; the tree was 47.8 MiB on 2026-12-18, 52.9 MiB on 2026-12-22: 62.7 MiB with b, so a second
 #  committed checkpoint of ~12 MB no longer fits)
@@ -23,10 +24,10 @@
 #   ... resume (MAIN_END to what the budget leaves), each ending with the newest checkpoint, which
 #   goes into docs/results/shear-reference-gpu-partial/checkpoints/ on main with the run file;
 #   ... bonded (the 1e6 bonded packing and the bandwidth floor, ~6-9 min) when a lease has time.
-# The next lease (from 2026-12-22): a1..a7, then CONTINUE=shear RUN_TESTS=1 TESTS_T=420
-#   REF_WALL=900 MAIN_END=540 ... continue (the inside-test law's reference from its 1.47 mm
-#   checkpoint, ~10 min alone, and the whole CUDA half of the tests beside it: with a run
-#   beside them they took over 240 s), then ... resume to pack it, then TP_N=... ... bench.
+# The next lease (from 2026-12-22 09:10; the CUDA suite passed and the inside-test law's shear
+#   reference ran to 2.42 mm on the H100 that morning, its end on the CPU): a0..a7, then
+#   TP_N="1000 16000 64000 250000" TP_T=150 TP_SAVE=1 COHORT_N=20 STAGES=1 ... bench (#14, #15),
+#   then ... bonded, then the shear device agreement (one checkpoint resumed on both devices).
 # Costs measured on an H100
 # (old law, RESULTS.md): shear reference ~15 min, oedometer ~4 min, Brazilian at 1 mm/s ~14 min,
 # each alone; with 30 device minutes a lease holds the shear and the oedometer (refs, then one
@@ -56,8 +57,8 @@ setup() {
   cat /tmp/wparts/part_* .gpu/b/part_* > /tmp/warp.tar.xz || return 1
   mkdir -p /tmp/gpusite
   python3 -c "import tarfile; tarfile.open('/tmp/warp.tar.xz').extractall('/tmp/gpusite')" || return 1
-  # the small wheels the machine lacks (shapely): in .gpu/a1/w since the eight-part split, in
-  # .gpu/b/wheels before it; at least one of the two must be there
+  # the small wheels the machine lacks (shapely): in .gpu/a0/w (a1/w from the eight-part split
+  # until 2026-12-22), in .gpu/b/wheels before it; at least one of the two must be there
   local wheels
   wheels=$(ls /tmp/wparts/w/*.whl .gpu/b/wheels/*.whl 2>/dev/null)
   [ -n "$wheels" ] || { echo "setup: no wheels in /tmp/wparts/w or .gpu/b/wheels"; return 1; }

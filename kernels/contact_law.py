@@ -376,23 +376,29 @@ def build(precision: str, bonded: bool, batched: bool = False, slots: int = 4):
                         len_q = len_next
                     pq = frames_offset[node_q] - arm_a  # P and Q are on the same rigid body
                     # The partner's surface goes on past the segment's ends where its
-                    # neighbouring segment is collinear (a wall's or a face's subdivision): the
-                    # wedge is clipped only at a corner, not at every node of B (clipped at a
-                    # node, a corner's wedge went from nothing to all as its projection crossed
-                    # it: a force jump at the same gap, docs/model.md "Jumps at a partner's corner")
+                    # neighbouring segment is collinear (a wall's or a face's subdivision) or
+                    # turns toward A (a concave corner: B goes on there, and the vertex candidate
+                    # of the narrowphase reports either side at that corner): the wedge is clipped
+                    # only at a convex corner, not at every node of B (clipped at a node, a
+                    # corner's wedge went from nothing to all as its projection crossed it: a
+                    # force jump at the same gap, docs/model.md "Jumps at a partner's corner")
                     sb = cand_segment[slot]
                     len_b = seg_length[sb]
                     xi_b = cand_xi[slot]
                     s_next = contour.node_next[sb]
                     e_b = frames_offset[s_next] - frames_offset[sb]
                     e_n = frames_offset[contour.node_next[s_next]] - frames_offset[s_next]
-                    if seg_length[s_next] > zero and wp.dot(e_b, e_n) > zero:
-                        if wp.abs(e_b[0] * e_n[1] - e_b[1] * e_n[0]) <= scalar(1e-9) * len_b * seg_length[s_next]:
+                    if seg_length[s_next] > zero:
+                        turn_n = e_b[0] * e_n[1] - e_b[1] * e_n[0]
+                        if turn_n < zero or (wp.dot(e_b, e_n) > zero
+                                             and wp.abs(turn_n) <= scalar(1e-9) * len_b * seg_length[s_next]):
                             len_b = len_b + seg_length[s_next]
                     s_prev = contour.node_prev[sb]
                     e_p = frames_offset[sb] - frames_offset[s_prev]
-                    if seg_length[s_prev] > zero and wp.dot(e_b, e_p) > zero:
-                        if wp.abs(e_b[0] * e_p[1] - e_b[1] * e_p[0]) <= scalar(1e-9) * len_b * seg_length[s_prev]:
+                    if seg_length[s_prev] > zero:
+                        turn_p = e_p[0] * e_b[1] - e_p[1] * e_b[0]
+                        if turn_p < zero or (wp.dot(e_b, e_p) > zero
+                                             and wp.abs(turn_p) <= scalar(1e-9) * len_b * seg_length[s_prev]):
                             len_b = len_b + seg_length[s_prev]
                             xi_b = xi_b + seg_length[s_prev]
                     fw_pn, fw_pt, fw_qn, fw_qt = wedge_forces(-gap, wp.dot(pq, n), wp.dot(pq, tang), xi_b,

@@ -4,7 +4,8 @@ Each node P of body A looks at the segments listed in its grid cell. For a segme
 body B it projects P on S; the candidate is kept when the projection falls on S, the signed gap
 lies in [-penetration_limit, detection], and S faces P (S's outward normal points against P's
 vertex normal: without this a node at a corner would also "touch" the partner's side that runs
-through the same point, with zero gap). Per partner body the candidate with the smallest |gap|
+through the same point, with zero gap). A node below a concave corner V of B, where it projects on
+neither side, takes V itself (gap -|P - V|, normal along V - P). Per partner body the candidate with the smallest |gap|
 wins (a tiny tie-break on facing decides exact ties, which happen at shared vertices of a
 freshly tessellated grain). Both passes come from the same kernel: B's nodes look at A's
 segments in their own threads.
@@ -235,14 +236,50 @@ def build(precision: str, periodic: bool, batched: bool = False, slots: int = 4,
             tol = scalar(PROJECTION_TOLERANCE)
             if own_segment >= 0:
                 tol = scalar(BONDED_PROJECTION_TOLERANCE)
-            if t < -tol or t > scalar(1.0) + tol:
-                continue
+            # P beyond S's first node V where B's corner at V is concave (a tooth root, the
+            # notch of a non-convex subgrain), and beyond the end of B's previous side as well:
+            # P is inside B, nearest to V itself, and neither side's projection holds it. Without
+            # this vertex candidate such a node carried no force however deep it sank, and the
+            # whole overlap came back at once when it left the region (docs/model.md "Concave
+            # corners").
+            vertex = int(0)
+            if t < -tol and own_segment < 0:
+                s_p = node_prev[seg]
+                e_p = offset[seg] - offset[s_p]
+                lp2 = wp.dot(e_p, e_p)
+                if lp2 > scalar(0.0) and e_p[0] * edge[1] - e_p[1] * edge[0] < scalar(0.0):
+                    if wp.dot(d0, e_p) / lp2 < -tol:  # beyond the previous side's end (V - P = d0)
+                        vertex = 1
+            if vertex == 0:
+                if t < -tol or t > scalar(1.0) + tol:
+                    continue
             if tol == scalar(PROJECTION_TOLERANCE):
                 t = wp.clamp(t, scalar(0.0), scalar(1.0))
             seg_len = wp.sqrt(len2)
             tang = edge / seg_len
             nrm = vec2(tang[1], -tang[0])
             gap = -wp.dot(d0, nrm)
+            if vertex != 0:
+                # the overlap is P's distance to V, along V - P: continuous with either side's
+                # gap where P crosses that side's normal through V, so the penalty stays one
+                # potential. The candidate is reported on the side whose normal V - P is nearer
+                # (its end at V): the wedge of contact_law reads the segment, and each side's
+                # own region continues it without a jump.
+                dist = wp.length(d0)
+                nrm = d0 / dist
+                gap = -dist
+                s_p = node_prev[seg]
+                e_p = offset[seg] - offset[s_p]
+                l_p = wp.length(e_p)
+                n_p = vec2(e_p[1] / l_p, -e_p[0] / l_p)
+                if wp.dot(nrm, n_p) > wp.dot(nrm, vec2(tang[1], -tang[0])):
+                    seg = s_p
+                    edge = e_p
+                    len2 = l_p * l_p
+                    seg_len = l_p
+                    t = scalar(1.0)
+                else:
+                    t = scalar(0.0)
             if gap > det.detection:
                 continue
             facing = wp.dot(nrm, nv)

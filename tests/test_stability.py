@@ -258,6 +258,48 @@ def test_a_slightly_tilted_landing_keeps_its_energy(device, tilt):
     assert kinetic_energy(model, state) == pytest.approx(e0, rel=5e-3)
 
 
+def _into_tooth_root(offset, tilt, clearance=2e-7):
+    """A square turned by pi/4 + tilt (rad), its lowest corner ``offset`` (m) beside the right
+    root of the tooth wall (at (A, 0); negative: over the flank) and lifted until it is
+    ``clearance`` clear of the wall."""
+    wall = shapely.Polygon(_tooth_wall())
+    square = rect(0, 0, A, A, math.pi / 4 + tilt)
+    square = square + np.array([A + offset, clearance]) - square[np.argmin(square[:, 1])]
+    while wall.distance(shapely.Polygon(square)) < clearance:
+        square = square + [0.0, 0.05 * clearance]
+    return square
+
+
+@pytest.mark.parametrize("offset, tilt", [(-1e-5 * A, 0.0), (-1e-3 * A, 0.0), (-1e-3 * A, -0.05)])
+def test_a_corner_driven_into_a_tooth_root_is_resisted_and_keeps_its_energy(device, offset, tilt):
+    """A square's corner landing just beside a tooth root (a concave corner of the wall), undamped
+    and frictionless. Below a concave corner, in the wedge between its two sides' normals, a node
+    projects on neither side: before the vertex candidate (docs/model.md "Concave corners") the
+    corner sank there 5-6 um deep with no force, and its whole overlap came back at once when it
+    left the wedge (KE x2.8 after the bounce, at every dt_safety). Now it is pushed out of V along
+    V - P: no projectile vertex lies inside the wall uncontacted by more than a step's entry, and
+    the energy error is the integrator's (0.3 % or less at dt_safety 0.05 in these cases)."""
+    target = _tooth_wall()
+    b = ModelBuilder()
+    b.add_body(_into_tooth_root(offset, tilt), velocity=(0.0, -100.0), name="projectile")
+    b.add_wall(target, name="target")
+    model, sim, state, control = make(b, device, dt_safety=0.05, gamma=0.0, mu_p=0.0)
+    e0 = kinetic_energy(model, state)
+    wall, slots = shapely.Polygon(target), model.slots
+    deepest_uncontacted = 0.0
+    for _ in range(int(1600 * 0.7 / 0.05) // 10):  # in, bounce and out (~0.8 us)
+        sim.run(state, control, 10)
+        partner, gap = state.contacts.slot_partner.numpy(), state.contacts.candidate_gap.numpy()
+        touching = {int(s) // slots for s in np.flatnonzero((partner == 1) & (gap < 0))}
+        for i, v in enumerate(model.body_vertices_world(state.body_q.numpy())[0]):  # (node i is vertex i)
+            if i not in touching and wall.contains(shapely.Point(v)):
+                deepest_uncontacted = max(deepest_uncontacted, wall.exterior.distance(shapely.Point(v)))
+    assert -float(state.min_gap.numpy()[0]) > 1e-8  # there was a real contact
+    assert not state.contacts.slot_fn.numpy().any()  # and it is over
+    assert deepest_uncontacted < 1e-7  # (before the fix: 4.7e-6 to 6.1e-6 m)
+    assert kinetic_energy(model, state) == pytest.approx(e0, rel=5e-3)
+
+
 @pytest.mark.parametrize("case", ["face on wall", "corner on tooth tip"])
 def test_impact_too_fast_to_resolve_stops_instead_of_tunnelling(device, case):
     target, projectile = IMPACTS[case]
