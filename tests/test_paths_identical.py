@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-OLD_PATH = "9d4b6f9"  # the inside test (#11, jumps at a corner); before it bf8d8a5 (record-mean stresses, lighter servo), 7660fd1 (the wedge), 5556eb9 (pre-refactor)
+OLD_PATH = "2bde70f"  # concave corners' vertex candidate (#11); before it 9d4b6f9 (the inside test), bf8d8a5 (record-mean stresses, lighter servo), 7660fd1 (the wedge), 5556eb9 (pre-refactor)
 
 
 def _have_commit(sha: str) -> bool:
