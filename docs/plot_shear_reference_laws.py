@@ -1,6 +1,6 @@
 """The reference gouge's friction, compaction and damage against shear displacement under the
 contact law it began with (docs/results/shear-reference-partial: CPU, stopped at 1.52 mm) and under
-the inside-test law of 9d4b6f9 (docs/results/shear-reference-gpu-partial: an H100), one figure,
+the inside-test law of 9d4b6f9 (docs/results/shear-reference-gpu-partial: an H100, its last 0.05 mm on the CPU), one figure,
 plus the new run's own four plots (it was packed while running, before it drew them).
 
     python docs/plot_shear_reference_laws.py      # writes docs/img/shear_reference_laws.png
@@ -18,7 +18,7 @@ from gouge_warp.io.plots import plot_curves  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent
 RUNS = {"law it began with (CPU)": ROOT / "results/shear-reference-partial",
-        "inside-test law, 9d4b6f9 (H100)": ROOT / "results/shear-reference-gpu-partial"}
+        "inside-test law, 9d4b6f9 (H100 to 2.42 mm, then CPU)": ROOT / "results/shear-reference-gpu-partial"}
 SHEAR = 3  # the shear phase's index in series.csv
 
 
@@ -43,7 +43,7 @@ def main() -> None:
     fig.suptitle("reference gouge (70 grains, 40 MPa, 1 m/s): two contact laws")
     fig.tight_layout()
     fig.savefig(ROOT / "img/shear_reference_laws.png")
-    new = RUNS["inside-test law, 9d4b6f9 (H100)"]
+    new = RUNS["inside-test law, 9d4b6f9 (H100 to 2.42 mm, then CPU)"]
     d = shear_rows(new)
     x = d["shear_displacement"] * 1e3
     plot_curves(new / "friction.png", x, {"friction tau/sigma_N": d["friction"]}, xlabel="shear displacement (mm)",
