@@ -24,10 +24,13 @@
 #   ... resume (MAIN_END to what the budget leaves), each ending with the newest checkpoint, which
 #   goes into docs/results/shear-reference-gpu-partial/checkpoints/ on main with the run file;
 #   ... bonded (the 1e6 bonded packing and the bandwidth floor, ~6-9 min) when a lease has time.
-# The next lease (from 2026-12-22 09:10; the CUDA suite passed and the inside-test law's shear
-#   reference ran to 2.42 mm on the H100 that morning, its end on the CPU): a0..a7, then
-#   TP_N="1000 16000 64000 250000" TP_T=150 TP_SAVE=1 COHORT_N=20 STAGES=1 ... bench (#14, #15),
-#   then ... bonded, then the shear device agreement (one checkpoint resumed on both devices).
+# The next lease (from 2026-12-22 10:10: the CUDA suite passed at e593e86, the inside-test law's
+#   shear reference reached 2.47 mm, then 2bde70f changed the law at concave corners, which the
+#   teeth's roots are): a0..a7, then TESTS_T=300 TEST_FILES="tests/test_stability.py
+#   tests/test_node_lists.py" CONTINUE="" NEW=shear RUN_TESTS=1 REF_WALL=1500 MAIN_END=540 ...
+#   continue (the new law's reference afresh, ~25 min alone, and the new concave-corner test on
+#   CUDA beside it), then ... resume until the budget ends; then, in a later lease,
+#   TP_N="1000 16000 64000 250000" TP_T=150 TP_SAVE=1 COHORT_N=20 STAGES=1 ... bench (#14, #15).
 # Costs measured on an H100
 # (old law, RESULTS.md): shear reference ~15 min, oedometer ~4 min, Brazilian at 1 mm/s ~14 min,
 # each alone; with 30 device minutes a lease holds the shear and the oedometer (refs, then one

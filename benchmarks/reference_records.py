@@ -88,6 +88,19 @@ def record(folder: Path) -> dict:
                     wall_time_from="run.log timestamps of the segments stopped at their limit (building included)")
         if "error" in done[-1]:
             rec["stopped_on"] = done[-1]["error"]
+        # A run may move between devices (resume --set device=...): the segments of each device
+        # apart, where run.log names it (the scene line; a resume's line since 3aafbd0), so that a
+        # rate is never a blend of a GPU's and a CPU's
+        by_device: dict = {}
+        for g in timed:
+            d = by_device.setdefault(g.get("device", "not logged"), dict(segments=0, steps=0, wall_time_s=0.0))
+            d["segments"] += 1
+            d["steps"] += g["end_step"] - g["first_step"]
+            d["wall_time_s"] += (g["end"] - g["start"]).total_seconds()
+        for d in by_device.values():
+            d["steps_per_s"] = d["steps"] / d["wall_time_s"] if d["wall_time_s"] > 0 else None
+        if len(by_device) > 1 or "not logged" in by_device:
+            rec["by_device"] = by_device
     rec["steps_per_s"] = rec.get("timed_steps", rec["steps"]) / rec["wall_time_s"]
     if rec["n_subgrains"]:
         rec["subgrain_steps_per_s"] = rec["steps_per_s"] * rec["n_subgrains"]
@@ -108,6 +121,9 @@ def main(argv=None) -> int:
         print(f"{folder}: {r['scene']}, {r['n_subgrains']} subgrains, {r['run_device']}, {r['run_commit']}: {state}; "
               f"{r.get('timed_steps', r['steps'])} steps in {r['wall_time_s']:.0f} s over {r['segments']} segment(s): "
               f"{r['steps_per_s']:.3g} steps/s, {r.get('subgrain_steps_per_s', float('nan')):.3g} subgrain-steps/s")
+        for dev, d in r.get("by_device", {}).items():
+            rate = f"{d['steps_per_s']:.3g} steps/s" if d["steps_per_s"] else "no rate"
+            print(f"  on {dev}: {d['segments']} segment(s), {d['steps']} steps in {d['wall_time_s']:.0f} s, {rate}")
     return save_records("reference_runs", records, a.no_save)
 
 

@@ -31,7 +31,7 @@ RUN_FAILED = re.compile(r"run failed at step (\d+)")
 STOP = re.compile(r"stopped at ((?:the wall-time limit|the step limit|a stop request) .*) at step (\d+), "
                   r"t = ([0-9.eE+-]+) s")
 FAILED = re.compile(r"^\S*(Error|Exception): .* at step (\d+)")  # the traceback's last line
-RESUMED = re.compile(r"resumed from \S+ at step (\d+)")
+RESUMED = re.compile(r"resumed from \S+ at step (\d+)(?: on (.+))?")  # (the device since 3aafbd0)
 
 
 def _time(stamp: str) -> dt.datetime:
@@ -55,8 +55,12 @@ def log_segments(log: str) -> list[dict]:
         r = RESUMED.search(text)
         if text.startswith("scene ") and (not out or "end_step" in out[-1]):
             out.append(dict(start=when, first_step=0, scene=json.loads(text.split(": ", 1)[1])))
+            if out[-1]["scene"].get("device"):
+                out[-1]["device"] = out[-1]["scene"]["device"]
         elif r:
             out.append(dict(start=when, first_step=int(r.group(1))))
+            if r.group(2):
+                out[-1]["device"] = r.group(2)
         if out:
             out[-1]["end"] = when
             st = STOP.search(text)

@@ -124,7 +124,10 @@ class Runner:
         except BaseException:
             self.folder.release()
             raise
-        scene.log.info("resumed from %s at step %d", ckpt_path.name, int(ckpt["step"]))
+        # (the device goes into the line: a run may move between devices, and config.json keeps
+        # the first segment's; run_status.log_segments reads it back per segment)
+        scene.log.info("resumed from %s at step %d on %s", ckpt_path.name, int(ckpt["step"]),
+                       device_description(scene.device))
         if self._geometry_note:
             scene.log.info(self._geometry_note)
         return self._loop()

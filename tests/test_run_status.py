@@ -129,3 +129,28 @@ def test_a_disc_past_its_failure_shows_progress_to_where_it_will_end(tmp_path):
     assert summary["end_reason"] == "post_failure_strain"
     last = float(describe(out)["last_record"]["axial_strain"][0])
     assert p["target"] <= last < p["target"] + 1.01 * MICRO["record_strain"]  # (the first record past it)
+
+
+def test_a_run_moved_between_devices_keeps_each_segments_device_and_rate_apart(tmp_path):
+    """A run stopped on one device and resumed on another (the H100 shear reference ended on the
+    CPU, 2026-12-22): run.log names each segment's device, and the speed record gives each
+    device's steps and rate apart rather than one blend."""
+    import sys
+    from pathlib import Path
+
+    from gouge_warp.scenarios.run_status import log_segments
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import reference_records
+
+    cut = tmp_path / "cut"
+    run_scene(micro(max_wall_time_s=1e-6), cut, progress=False)
+    resume_run(cut, progress=False, overrides={"max_wall_time_s": 1e-6})
+    segs = log_segments((cut / "run.log").read_text())
+    assert len(segs) == 2 and segs[0]["device"] == "cpu" and segs[1]["device"].startswith("cpu")
+    # the first segment as if it had run elsewhere: the record keeps the two apart
+    log = (cut / "run.log").read_text().replace('"device": "cpu"', '"device": "cuda:0"', 1)
+    (cut / "run.log").write_text(log)
+    rec = reference_records.record(cut)
+    assert set(rec["by_device"]) == {"cuda:0", segs[1]["device"]}
+    assert sum(d["steps"] for d in rec["by_device"].values()) == rec["timed_steps"]
