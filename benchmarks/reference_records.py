@@ -51,6 +51,23 @@ def _from_checkpoint(folder: Path, rec: dict) -> dict:
                                      "was packed while the run went on)")
 
 
+def _by_device(rec: dict, segs: list[dict]) -> None:
+    """A run may move between devices (resume --set device=...): the segments of each device
+    apart, where run.log names it (the scene line; a resume's line since 3aafbd0), so that a rate
+    is never a blend of a GPU's and a CPU's. Added to rec as ``by_device`` when there are two or
+    more devices, or segments whose device the log does not name."""
+    by_device: dict = {}
+    for g in segs:
+        d = by_device.setdefault(g.get("device", "not logged"), dict(segments=0, steps=0, wall_time_s=0.0))
+        d["segments"] += 1
+        d["steps"] += g["end_step"] - g["first_step"]
+        d["wall_time_s"] += (g["end"] - g["start"]).total_seconds()
+    for d in by_device.values():
+        d["steps_per_s"] = d["steps"] / d["wall_time_s"] if d["wall_time_s"] > 0 else None
+    if len(by_device) > 1 or "not logged" in by_device:
+        rec["by_device"] = by_device
+
+
 def record(folder: Path) -> dict:
     cfg = json.loads((folder / "config.json").read_text())
     scene = cfg.get("scene")
@@ -70,6 +87,12 @@ def record(folder: Path) -> dict:
                     run_device=s.get("device", rec["run_device"]),
                     products={k: v for k, v in s.items() if isinstance(v, (int, float, bool)) and k not in
                               ("steps", "wall_time_s")})
+        # (the last segment ended with the run: its steps run to the summary's; a segment that
+        # was cut off mid-run, without a stop line, has no known end and is left out)
+        ended = [g for g in segs if "end_step" in g]
+        if segs and "end_step" not in segs[-1]:
+            ended.append(segs[-1] | dict(end_step=int(s["steps"])))
+        _by_device(rec, [g for g in ended if "error" not in g])
     elif not any("end_step" in g for g in segs):
         rec = _from_checkpoint(folder, rec)
     else:
@@ -88,19 +111,7 @@ def record(folder: Path) -> dict:
                     wall_time_from="run.log timestamps of the segments stopped at their limit (building included)")
         if "error" in done[-1]:
             rec["stopped_on"] = done[-1]["error"]
-        # A run may move between devices (resume --set device=...): the segments of each device
-        # apart, where run.log names it (the scene line; a resume's line since 3aafbd0), so that a
-        # rate is never a blend of a GPU's and a CPU's
-        by_device: dict = {}
-        for g in timed:
-            d = by_device.setdefault(g.get("device", "not logged"), dict(segments=0, steps=0, wall_time_s=0.0))
-            d["segments"] += 1
-            d["steps"] += g["end_step"] - g["first_step"]
-            d["wall_time_s"] += (g["end"] - g["start"]).total_seconds()
-        for d in by_device.values():
-            d["steps_per_s"] = d["steps"] / d["wall_time_s"] if d["wall_time_s"] > 0 else None
-        if len(by_device) > 1 or "not logged" in by_device:
-            rec["by_device"] = by_device
+        _by_device(rec, timed)
     rec["steps_per_s"] = rec.get("timed_steps", rec["steps"]) / rec["wall_time_s"]
     if rec["n_subgrains"]:
         rec["subgrain_steps_per_s"] = rec["steps_per_s"] * rec["n_subgrains"]
