@@ -8,7 +8,7 @@
 #  part_0..6 in a1..a7 and part_7 in b, the wheels (shapely) in a0/w, a call of their own since
 #  2026-12-22: a1 with the wheel, 12.2 MiB, plus the tree was refused as over 64 MiB), so that the last call's
 #  carry plus the tree, which holds the partial runs' checkpoints and grows with them, stays
-#  within 64 MiB: b is 9.9 MiB; the tree was 47.8 MiB on 2026-12-18, 52.9 MiB on 2026-12-22: 62.7 MiB with b, so a second
+#  within 64 MiB: b is 9.9 MiB; the tree was 47.8 MiB on 2026-12-18, 52.9 MiB on 2026-12-22, 53.9 MiB at 915f555: 63.8 MiB with b (split into more parts before the tree grows), so a second
 #  committed checkpoint of ~12 MB no longer fits)
 #   call 3..:               GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh poll 560
 # or, for the reference runs alone: REFS="shear oedometer" REF_WALL=540 ... gpu_session.sh refs
