@@ -15,8 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from gouge_warp.io.checkpoint import latest_checkpoint
-from gouge_warp.scenarios import scene_class
-from gouge_warp.scenarios.runner import Runner
+from gouge_warp.scenarios.runner import Runner, scene_from_folder
 
 
 def main(argv=None) -> int:
@@ -24,16 +23,7 @@ def main(argv=None) -> int:
     run = Path(argv[0])
     steps = int(argv[1]) if len(argv) > 1 else 2000
     every = int(argv[2]) if len(argv) > 2 else 100
-    import json
-
-    from gouge_warp.config import resolve
-
-    saved = json.loads((run / "config.json").read_text())
-    cls = scene_class(saved["scene"])
-    names = {p.name for p in cls.params()}
-    cfg = resolve(cls.params(), {k: v for k, v in saved.items() if k in names}, None, {"device": "cpu"})
-    cfg["preset"] = saved.get("preset")
-    scene = cls(cfg)
+    scene = scene_from_folder(run, {"device": "cpu"})
     ck, _ = Runner(scene, False).restore_from(run, latest_checkpoint(run))
     scene.sim.check_interval = 500
     m, st, c = scene.model, scene.state, scene.state.contacts

@@ -243,6 +243,9 @@ def build(precision: str, periodic: bool, batched: bool = False, slots: int = 4,
             # whole overlap came back at once when it left the region (docs/model.md "Concave
             # corners").
             vertex = int(0)
+            s_p = int(-1)  # B's previous side (ending at V) and its edge, read once for both uses
+            e_p = vec2(scalar(0.0), scalar(0.0))
+            lp2 = scalar(0.0)
             if t < -tol and own_segment < 0:
                 s_p = node_prev[seg]
                 e_p = offset[seg] - offset[s_p]
@@ -265,14 +268,13 @@ def build(precision: str, periodic: bool, batched: bool = False, slots: int = 4,
                 # potential. The candidate is reported on the side whose normal V - P is nearer
                 # (its end at V): the wedge of contact_law reads the segment, and each side's
                 # own region continues it without a jump.
+                n_s = nrm  # S's own normal
                 dist = wp.length(d0)
                 nrm = d0 / dist
                 gap = -dist
-                s_p = node_prev[seg]
-                e_p = offset[seg] - offset[s_p]
-                l_p = wp.length(e_p)
+                l_p = wp.sqrt(lp2)
                 n_p = vec2(e_p[1] / l_p, -e_p[0] / l_p)
-                if wp.dot(nrm, n_p) > wp.dot(nrm, vec2(tang[1], -tang[0])):
+                if wp.dot(nrm, n_p) > wp.dot(nrm, n_s):
                     seg = s_p
                     edge = e_p
                     len2 = l_p * l_p
