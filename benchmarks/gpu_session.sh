@@ -1,40 +1,38 @@
 #!/usr/bin/env bash
 # The GPU work of a session, in the few calls of the device tool (see ../shared/gpu/README.md).
 # The machine is given back 30 s after a call, so the calls follow each other at once:
-#   calls 1-8 (carry .gpu/aN, N = 0..7): mkdir -p /tmp/wparts && cp -r .gpu/aN/* /tmp/wparts/
-#   call 9 (carry .gpu/b):  GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh main
-# (Warp's GPU build, ~79 MiB, in eight parts: ../shared/gpu/stage-warp writes two; joined into one
-#  file and re-split with `split -n 8 -d -a 1 FILE part_` (split cannot size a pipe) into
-#  part_0..6 in a1..a7 and part_7 in b, the wheels (shapely) in a0/w, a call of their own since
-#  2026-12-22: a1 with the wheel, 12.2 MiB, plus the tree was refused as over 64 MiB), so that the last call's
-#  carry plus the tree, which holds the partial runs' checkpoints and grows with them, stays
-#  within 64 MiB: b is 9.9 MiB; the tree was 47.8 MiB on 2026-12-18, 52.9 MiB on 2026-12-22, 53.9 MiB at 915f555: 63.8 MiB with b (split into more parts before the tree grows), so a second
-#  committed checkpoint of ~12 MB no longer fits)
-#   call 3..:               GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh poll 560
+#   calls 1-16 (carry .gpu/aN, N = 1, 0, 2..15): mkdir -p /tmp/wparts && cp -r .gpu/aN/* /tmp/wparts/
+#   call 17 (carry .gpu/b):  GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh MODE
+# Warp's GPU build, ~79 MiB, goes over in sixteen parts since 2026-12-22 (five a lease before:
+# eight): ../shared/gpu/stage-warp writes two; joined into one file and re-split with
+# `split -n 16 -d -a 2 FILE part_` (split cannot size a pipe) into part_00..14 in a1..a15 and
+# part_15 in b; the wheels (shapely) go in a0/w, a call of their own. Every call's carry plus the
+# tree must stay within 64 MiB, and the tree holds the reference runs' files: 57.3 MB at the
+# shear reference of 2bde70f's law (docs/results/shear-reference-h100, 27.5 MB with its run file
+# and final checkpoint). With twelve parts (6.9 MB each) a call of 56.5 + 6.9 MB went, one of
+# 56.5 + 10.4 MB (eight parts) was refused, so keep tree + part under ~63 MB: b is 5.2 MB now.
+#   call 18..:              GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh poll 560
 # or, for the reference runs alone: REFS="shear oedometer" REF_WALL=540 ... gpu_session.sh refs
 # (SCENE:TAG runs a second case of a scene into TAG-reference; SET_TAG="--set key=value ..." adds
 # settings to that run),
 # then ... gpu_session.sh resume (same warm machine) to continue them. A partial run of an earlier
 # session: call `stage-runs` (carry .gpu/runs), then CONTINUE="shear" ... gpu_session.sh continue
 # (NEW="brazilian" starts that reference beside it, RUN_TESTS=1 runs the CUDA tests beside both).
-# The batch of a lease (2026-12-18): a1..a7 (a few seconds each), then, carrying .gpu/b,
-#   TP_N="1000 16000 64000 250000" TP_T=150 TP_SAVE=1 COHORT_N=20 STAGES=1 ... bench   (the idle GPU first)
-#   TP_PLAIN=0 TP_COND=1 TP_GRAPH=64 TP_N_VAR="1000 16000" ... bench         (#14's graph variants)
-#   CONTINUE=shear RUN_TESTS=1 RESTART=1 AGREE=1 TESTS_T=300 REF_WALL=1500 MAIN_END=560 ... continue
-#   ... resume (MAIN_END to what the budget leaves), each ending with the newest checkpoint, which
-#   goes into docs/results/shear-reference-gpu-partial/checkpoints/ on main with the run file;
-#   ... bonded (the 1e6 bonded packing and the bandwidth floor, ~6-9 min) when a lease has time.
-# The next lease (from 2026-12-22 10:10: the CUDA suite passed at e593e86, the inside-test law's
-#   shear reference reached 2.47 mm, then 2bde70f changed the law at concave corners, which the
-#   teeth's roots are): a0..a7, then TESTS_T=300 TEST_FILES="tests/test_stability.py
-#   tests/test_node_lists.py" CONTINUE="" NEW=shear RUN_TESTS=1 REF_WALL=1500 MAIN_END=540 ...
-#   continue (the new law's reference afresh, ~25 min alone, and the new concave-corner test on
-#   CUDA beside it), then ... resume until the budget ends; then, in a later lease,
-#   TP_N="1000 16000 64000 250000" TP_T=150 TP_SAVE=1 COHORT_N=20 STAGES=1 ... bench (#14, #15).
+# The lease of 2026-12-22 11:55 (1800 s, an H100): a1, a0, a2..a11 (twelve parts then), then
+#   TESTS_T=300 TEST_FILES="tests/test_stability.py tests/test_node_lists.py" CONTINUE="" NEW=shear
+#   RUN_TESTS=1 REF_WALL=1650 MAIN_END=545 ... continue; ... resume (MAIN_END=570); ... resume
+#   (MAIN_END=330) chained with TP_N="1000 16000 64000 250000" TP_T=110 TP_SAVE=1 COHORT_N=20 ... bench;
+#   TP_PLAIN=0 STAGES=1 ... bench; BONDED_N=... bonded twice: the new law's shear reference
+#   finished in one 1430 s segment, with the stage profile, cohort and bonded figures beside it.
+# The next lease: the oedometer reference under 2bde70f's law (REFS=oedometer, ~4 min) and the
+#   Brazilian at 1 mm/s (REFS=brazilian, ~14 min), then TP_COND=1 TP_GRAPH=64 TP_N_VAR="1000 16000"
+#   TP_PLAIN=0 STAGES=1 ... bench (#14's graph variants; the stage profile now times the cohort's
+#   batched step against one disc's), COHORT_N=20 again after any change to the batch loop,
+#   and FLOOR_N=1000000 FLOOR_T=150 ... bonded (the 1e6 floor that ran out of time).
 # Costs measured on an H100
-# (old law, RESULTS.md): shear reference ~15 min, oedometer ~4 min, Brazilian at 1 mm/s ~14 min,
-# each alone; with 30 device minutes a lease holds the shear and the oedometer (refs, then one
-# resume), the Brazilian in the next. A later session resumes a run from its packed folder and
+# (RESULTS.md): shear reference 24 min (1430 s under 2bde70f's law; ~15 min under the first law),
+# oedometer ~4 min, Brazilian at 1 mm/s ~14 min (both the first law's), each alone; 30 device minutes hold the shear reference with a
+# few benchmarks, or the oedometer and the Brazilian together. A later session resumes a run from its packed folder and
 # checkpoint: untar both into runs/ and `gouge-warp resume runs/NAME --set max_wall_time_s=...`.
 # `main` installs Warp and this tree, checks the CUDA path on a quick Brazilian run (and stops
 # there if it fails), measures throughput on an otherwise idle GPU, starts the reference runs
@@ -75,8 +73,15 @@ install_tree() {  # the package-dir mapping of pyproject.toml, by copying (no pi
   # `python -m` and `python -c` put the working folder first on sys.path, where the source
   # gouge_warp/ (without kernels/ and scenarios/ inside) would shadow the installed one: work
   # from a copy of the tree whose gouge_warp is the installed package.
+  # The records that an earlier call of this lease appended to /tmp/tree/benchmarks/results go
+  # back into the new copy: rebuilding the copy lost the bench call's throughput and cohort
+  # records to the next call's pack on 2026-12-22 (they came home only in the bench call's own
+  # logs.tgz).
+  rm -rf /tmp/results_kept && { [ -d /tmp/tree/benchmarks/results ] && cp -r /tmp/tree/benchmarks/results /tmp/results_kept; }
   rm -rf /tmp/tree && cp -r . /tmp/tree && rm -rf /tmp/tree/gouge_warp \
-    && ln -s /tmp/pkg/gouge_warp /tmp/tree/gouge_warp && cd /tmp/tree
+    && ln -s /tmp/pkg/gouge_warp /tmp/tree/gouge_warp || return 1
+  [ -d /tmp/results_kept ] && cp -r /tmp/results_kept/. /tmp/tree/benchmarks/results/
+  cd /tmp/tree
 }
 
 cuda_tests() {  # LOGNAME: the CUDA half of the tests (TEST_FILES, default all of tests/), within
@@ -252,18 +257,23 @@ case "${1:-main}" in
       [ -n "${TP_COND:-}" ] && throughput_run throughput_cond "--conditional on" "${TP_N_VAR:-$TP_N}"
       # TP_GRAPH=64: the same with 64 steps per captured graph (16 by default)
       [ -n "${TP_GRAPH:-}" ] && throughput_run throughput_graph "--graph-steps $TP_GRAPH" "${TP_N_VAR:-$TP_N}"
-      # STAGES=1: each stage's time on the reference gouge's real state (the committed partial
-      # run's newest checkpoint) and on the quick disc (benchmarks/stage_times.py; #14's profile)
+      # STAGES=1: each stage's time on the reference gouge's real state (the committed reference's
+      # final checkpoint), on the quick disc, and on 20 tiny discs batched against one
+      # (benchmarks/stage_times.py; #14's and #15's profile)
       if [ -n "${STAGES:-}" ]; then
-        { timeout 120 python3 benchmarks/stage_times.py --run docs/results/shear-reference-gpu-partial --device $DEV \
+        { timeout 120 python3 benchmarks/stage_times.py --run docs/results/shear-reference-h100 --device $DEV \
             --steps 200 --repeats 200
           timeout 60 python3 benchmarks/stage_times.py --scene brazilian --device $DEV --steps 2000 --repeats 500
+          # the cohort's batched step against one disc's (#15: 350 us against 65 us on an H100)
+          timeout 120 python3 benchmarks/stage_times.py --scene brazilian --preset tiny --n-worlds 1 20 --device $DEV \
+            --steps 2000 --repeats 200
         } > "$LOGS/stages.log" 2>&1
         echo "stages at $(elapsed) s"; grep "N=" "$LOGS/stages.log"
       fi
-      # COHORT_N=20: a batched Brazilian cohort against one by one (benchmarks/cohort.py)
+      # COHORT_N=20: a batched Brazilian cohort against one by one (benchmarks/cohort.py);
+      # COHORT_PRESET=quick: of the main job's disc, which steps longer between its records
       if [ -n "${COHORT_N:-}" ]; then
-        timeout ${COHORT_T:-150} python3 benchmarks/cohort.py --scene brazilian --preset tiny --n-worlds $COHORT_N \
+        timeout ${COHORT_T:-150} python3 benchmarks/cohort.py --scene brazilian --preset ${COHORT_PRESET:-tiny} --n-worlds $COHORT_N \
           --device $DEV ${COHORT_SET:-} > "$LOGS/cohort.log" 2>&1
         echo "cohort rc=$? at $(elapsed) s"; tail -n 4 "$LOGS/cohort.log"
       fi

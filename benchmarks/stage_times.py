@@ -3,7 +3,8 @@ the packing of throughput.py or the Brazilian disc, from the stage modules' own 
 
     python benchmarks/stage_times.py --n 4000 16000 [--repeats 200] [--device cpu]
     python benchmarks/stage_times.py --scene brazilian [--preset quick]
-    python benchmarks/stage_times.py --run docs/results/shear-reference-gpu-partial --steps 200
+    python benchmarks/stage_times.py --run docs/results/shear-reference-h100 --steps 200
+    python benchmarks/stage_times.py --scene brazilian --preset tiny --n-worlds 1 20 --steps 2000
 
 After ``--steps`` steps (1000: the packing pressed into contact) each stage's launches are
 replayed ``repeats`` times on the same state (``--run DIR``: a run folder's scene from its
@@ -11,6 +12,14 @@ newest checkpoint, stepped ``--steps`` further) (the broadphase line is its skin
 rebuild). For A/B comparisons of two trees run them alternately on the same machine
 (PYTHONPATH to the other tree's package, as benchmarks/compare_paths.py lays it out); on a
 noisy machine, count instructions instead (benchmarks/stage_instructions.py).
+
+``--n-worlds K ...`` (with --scene brazilian): K discs (sample seeds 0 .. K-1) as the worlds of
+one batched Model, as a cohort steps them (scenarios/batch_run.py), none of them waiting; K = 1
+is the single scene with its own kernels. For each K the line also gives the step as a run takes
+it, ``--steps`` steps replayed from the captured graphs (``graph``), which is what the cohort
+benchmark's "step" part pays: on an H100 a batched step of 20 tiny discs came to about 350 us
+(5.2 s for ~14 800 steps, benchmarks/RESULTS.md) against 65 us for one disc alone, far above the
+launch-bound cost the throughput table predicts for ~15 000 nodes; this says which stage.
 """
 
 from __future__ import annotations
@@ -38,27 +47,70 @@ def main() -> int:
     ap.add_argument("--run", default=None, help="a run folder: time its scene at its newest checkpoint")
     ap.add_argument("--cell-capacity", type=int, default=None, help="the packing's segments per grid cell "
                     "(default: the model's own choice)")
+    ap.add_argument("--n-worlds", type=int, nargs="+", default=None,
+                    help="with --scene brazilian: time K discs batched as one Model, for each K given")
     args = ap.parse_args()
+    if args.n_worlds is not None:
+        if args.scene != "brazilian" or args.run is not None:
+            ap.error("--n-worlds needs --scene brazilian (and no --run)")
+        if min(args.n_worlds) < 1:
+            ap.error(f"--n-worlds must be >= 1, got {args.n_worlds}")
+        for k in args.n_worlds:
+            model, sim, state, control = batched_discs(k, args.preset, args.device)
+            report(f"brazilian x {k}", model, sim, state, control, args, graph=True)
+        return 0
     label = args.scene if args.run is None else Path(args.run).name
     for n in args.n if args.scene == "packing" and args.run is None else [None]:
         model, sim, state, control = stage_scene(args.scene, n, args.preset, args.device, args.cell_capacity,
                                                  args.run)
-        n = model.n_bodies if n is None else n
-        sim.run(state, control, args.steps)
-        times = {}
-        for name, cmds in stage_commands(model, sim, state, control).items():
-            wp.synchronize_device(model.device)
-            t0 = time.perf_counter()
-            for _ in range(args.repeats):
-                for cmd in cmds:
-                    cmd.launch()
-            wp.synchronize_device(model.device)
-            times[name] = (time.perf_counter() - t0) / args.repeats
-        total = sum(times.values())
-        print(f"{label} N={n}: " + ", ".join(f"{k} {v * 1e3:.3f} ms ({v / n * 1e9:.0f} ns/body)"
-                                                   for k, v in times.items())
-              + f"; step {total * 1e3:.2f} ms, {n / total:.3e} body-steps/s", flush=True)
+        report(label, model, sim, state, control, args, n)
     return 0
+
+
+def batched_discs(k: int, preset: str | None, device: str):
+    """(model, sim, state, control) of k Brazilian discs (seeds 0 .. k-1) batched as a cohort
+    builds them; k = 1: the single scene (its own, unbatched kernels)."""
+    if k == 1:
+        return stage_scene("brazilian", None, preset, device)
+    import numpy as np
+
+    from gouge_warp.scenarios.batch_run import BatchRunner
+    from gouge_warp.scenarios.brazilian import BrazilianScene
+
+    scenes = [BrazilianScene(BrazilianScene.configure(preset, None, {"device": device, "vtk": False, "seed": s}))
+              for s in range(k)]
+    batch = BatchRunner(scenes, progress=False)
+    batch.build()
+    batch.state.step_until.assign(np.full(k, 2**31 - 1, dtype=np.int32))  # (no world waits)
+    return batch.model, batch.sim, batch.state, batch.control
+
+
+def report(label: str, model, sim, state, control, args, n: int | None = None, graph: bool = False) -> None:
+    """Step ``args.steps``, then print each stage's time (its recorded launches replayed
+    ``args.repeats`` times) and, with ``graph``, the step replayed from the captured graphs."""
+    n = model.n_bodies if n is None else n
+    sim.run(state, control, args.steps)
+    times = {}
+    for name, cmds in stage_commands(model, sim, state, control).items():
+        wp.synchronize_device(model.device)
+        t0 = time.perf_counter()
+        for _ in range(args.repeats):
+            for cmd in cmds:
+                cmd.launch()
+        wp.synchronize_device(model.device)
+        times[name] = (time.perf_counter() - t0) / args.repeats
+    total = sum(times.values())
+    line = (f"{label} N={n}: " + ", ".join(f"{k} {v * 1e3:.3f} ms ({v / n * 1e9:.0f} ns/body)"
+                                          for k, v in times.items())
+            + f"; step {total * 1e3:.2f} ms, {n / total:.3e} body-steps/s")
+    if graph:
+        wp.synchronize_device(model.device)
+        t0 = time.perf_counter()
+        sim.run(state, control, args.steps)  # (status read every check_interval steps, as in a run)
+        wp.synchronize_device(model.device)
+        per = (time.perf_counter() - t0) / args.steps
+        line += f"; graph {per * 1e6:.1f} us a step ({model.n_nodes} nodes)"
+    print(line, flush=True)
 
 
 if __name__ == "__main__":

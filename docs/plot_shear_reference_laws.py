@@ -1,7 +1,9 @@
 """The reference gouge's friction, compaction and damage against shear displacement under the
-contact law it began with (docs/results/shear-reference-partial: CPU, stopped at 1.52 mm) and under
-the inside-test law of 9d4b6f9 (docs/results/shear-reference-gpu-partial: an H100, its last 0.05 mm on the CPU), one figure,
-plus the new run's own four plots (it was packed while running, before it drew them).
+three contact laws it has run with, one figure: the law it began with
+(docs/results/shear-reference-partial: CPU, stopped at 1.52 mm), the inside-test law of 9d4b6f9
+(docs/results/shear-reference-gpu-partial: an H100, its last 0.08 mm on the CPU) and the law of
+2bde70f, whose concave corners (the teeth's roots) resist a node below them
+(docs/results/shear-reference-h100: one H100 segment). Each run draws its own four plots.
 
     python docs/plot_shear_reference_laws.py      # writes docs/img/shear_reference_laws.png
 """
@@ -14,11 +16,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from gouge_warp.io.plots import plot_curves  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent
 RUNS = {"law it began with (CPU)": ROOT / "results/shear-reference-partial",
-        "inside-test law, 9d4b6f9 (H100 to 2.42 mm, then CPU)": ROOT / "results/shear-reference-gpu-partial"}
+        "inside-test law, 9d4b6f9 (H100 to 2.42 mm, then CPU)": ROOT / "results/shear-reference-gpu-partial",
+        "concave-corner law, 2bde70f (H100)": ROOT / "results/shear-reference-h100"}
 SHEAR = 3  # the shear phase's index in series.csv
 
 
@@ -40,22 +42,9 @@ def main() -> None:
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
     axes[2].set_xlabel("shear displacement (mm)")
-    fig.suptitle("reference gouge (70 grains, 40 MPa, 1 m/s): two contact laws")
+    fig.suptitle("reference gouge (70 grains, 40 MPa, 1 m/s): three contact laws")
     fig.tight_layout()
     fig.savefig(ROOT / "img/shear_reference_laws.png")
-    new = RUNS["inside-test law, 9d4b6f9 (H100 to 2.42 mm, then CPU)"]
-    d = shear_rows(new)
-    x = d["shear_displacement"] * 1e3
-    plot_curves(new / "friction.png", x, {"friction tau/sigma_N": d["friction"]}, xlabel="shear displacement (mm)",
-                title="macroscopic friction")
-    plot_curves(new / "compaction.png", x, {"compaction": d["compaction"]}, xlabel="shear displacement (mm)",
-                title="compaction (thickness loss / thickness at shear start)")
-    plot_curves(new / "damage.png", x, {"damage (absolute)": d["damage"], "damage (since shear start)": d["damage_relative"]},
-                xlabel="shear displacement (mm)", title="average subgrain damage")
-    a = d["all"]
-    plot_curves(new / "servo.png", a["time"], {"normal stress (MPa)": a["normal_stress"] / 1e6,
-                                              "target (MPa)": a["target_stress"] / 1e6}, xlabel="time (s)",
-                title="normal-stress servo")
 
 
 if __name__ == "__main__":

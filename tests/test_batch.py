@@ -236,3 +236,21 @@ def test_a_world_told_to_wait_is_frozen_while_the_others_step(device):
     else:  # (CUDA: the atomics' order)
         scale = np.abs(ref["body_q"]).max()
         assert np.abs(ref["body_q"] - released["body_q"]).max() <= 1e-9 * scale
+
+
+def test_the_stage_benchmark_times_a_batch_whose_worlds_all_step(device):
+    """benchmarks/stage_times.py --n-worlds must time every world of the batch stepping: a
+    cohort's loop sets each world's step_until to its next record, and a world past it is frozen
+    (its threads return at once), which would make a batched step look cheap."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "benchmarks" / "stage_times.py"
+    spec = importlib.util.spec_from_file_location("stage_times", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    model, sim, state, control = mod.batched_discs(2, "tiny", device)
+    assert model.n_worlds == 2
+    before = state.step_index.numpy().copy()
+    sim.run(state, control, 7)
+    assert (state.step_index.numpy() - before).tolist() == [7, 7]
