@@ -28,7 +28,8 @@
 #   Brazilian at 1 mm/s (REFS=brazilian, ~14 min), then TP_COND=1 TP_GRAPH=64 TP_N_VAR="1000 16000"
 #   TP_PLAIN=0 STAGES=1 ... bench (#14's graph variants; the stage profile now times the cohort's
 #   batched step against one disc's), COHORT_N=20 again after any change to the batch loop,
-#   and FLOOR_N=1000000 FLOOR_T=150 ... bonded (the 1e6 floor that ran out of time).
+#   and FLOOR_N=1000000 FLOOR_T=150 ... bonded (the 1e6 floor that ran out of time); AGREE_CKPT=1
+#   in any bench call (the shear state stepped on from one checkpoint on CUDA, ~10 s).
 # Costs measured on an H100
 # (RESULTS.md): shear reference 24 min (1430 s under 2bde70f's law; ~15 min under the first law),
 # oedometer ~4 min, Brazilian at 1 mm/s ~14 min (both the first law's), each alone; 30 device minutes hold the shear reference with a
@@ -277,6 +278,14 @@ case "${1:-main}" in
           --device $DEV ${COHORT_SET:-} > "$LOGS/cohort.log" 2>&1
         echo "cohort rc=$? at $(elapsed) s"; tail -n 4 "$LOGS/cohort.log"
       fi
+    fi
+    # AGREE_CKPT=1: the reference gouge's final checkpoint stepped 40 000 steps on this device,
+    # sampled every 2000 (benchmarks/checkpoint_agreement.py; the samples come back in logs.tgz, to
+    # compare with the same command's CPU samples: `... compare cpu.npz cuda.npz`)
+    if [ -n "${AGREE_CKPT:-}" ]; then
+      timeout ${AGREE_CKPT_T:-120} python3 benchmarks/checkpoint_agreement.py step docs/results/shear-reference-h100 \
+        --device $DEV --steps 40000 --every 2000 --out "$LOGS/$DEV-shear-ref.npz" > "$LOGS/checkpoint_agreement.log" 2>&1
+      echo "checkpoint agreement rc=$? at $(elapsed) s"; tail -n 1 "$LOGS/checkpoint_agreement.log"
     fi
     if [ "$1" = bonded ]; then
       timeout ${BONDED_T:-300} python3 benchmarks/throughput.py --device $DEV --case bonded \
