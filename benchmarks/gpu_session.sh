@@ -11,6 +11,7 @@
 # shear reference of 2bde70f's law (docs/results/shear-reference-h100, 27.5 MB with its run file
 # and final checkpoint). With twelve parts (6.9 MB each) a call of 56.5 + 6.9 MB went, one of
 # 56.5 + 10.4 MB (eight parts) was refused, so keep tree + part under ~63 MB: b is 5.2 MB now.
+#   (`bash benchmarks/gpu_session.sh carry`, here, says whether each call's carry fits first)
 #   call 18..:              GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh poll 560
 # or, for the reference runs alone: REFS="shear oedometer" REF_WALL=540 ... gpu_session.sh refs
 # (SCENE:TAG runs a second case of a scene into TAG-reference; SET_TAG="--set key=value ..." adds
@@ -361,9 +362,19 @@ case "${1:-main}" in
     fi
     wait_until "${MAIN_END:-560}"
     progress; pack; pack_checkpoints ;;
+  carry)
+    # here, before a lease: the tree's tracked and untracked-not-ignored bytes plus each carried
+    # part, against the ~63e6 bytes known to go (66.8e6 was refused on 2026-12-22, 63.4e6 went)
+    tree=$(git ls-files -co --exclude-standard -z | xargs -0 du -cb 2>/dev/null | awk 'END {print $1}')
+    for d in .gpu/a* .gpu/b; do
+      [ -d "$d" ] || continue
+      part=$(du -sb "$d" | cut -f1); total=$((tree + part))
+      verdict=ok; [ "$total" -gt 63000000 ] && verdict="OVER: split Warp into more parts"
+      echo "$d: tree $tree + $part = $total bytes: $verdict"
+    done ;;
   poll)
     cd /tmp/tree 2>/dev/null; env_on
     wait_until "${2:-560}"
     progress; pack ;;
-  *) echo "usage: gpu_session.sh main|refs|resume|check|tests|bench|stage-runs|continue|poll [seconds]"; exit 2 ;;
+  *) echo "usage: gpu_session.sh main|refs|resume|check|tests|bench|bonded|stage-runs|continue|poll [seconds]|carry"; exit 2 ;;
 esac
