@@ -93,8 +93,13 @@ def main() -> int:
     seeds = list(range(args.n_worlds))
     shutil.rmtree(work / "batched", ignore_errors=True)
     shutil.rmtree(work / "single", ignore_errors=True)
-    # compile every kernel variant first, so that neither way pays for it
+    # compile every kernel variant first, so that neither way pays for it: the single scene's and
+    # the batch's (the batched kernels are other modules; until 2026-12-22 only the single ones
+    # were warmed, and the H100's batched "step" of 5.2 s held 3.8 s of their CUDA compilation)
     run_scene(scene(0), work / "warmup", progress=False)
+    if args.n_worlds > 1:
+        short = [cls(cls.configure(args.preset, None, sets | dict(seed=s, max_steps=50))) for s in seeds[:2]]
+        run_batched(short, [work / "warmup_batch" / f"seed{s}" for s in seeds[:2]], progress=False)
     def taken(total):
         out = {k: round(v, 3) for k, v in parts.items()}
         out["other"] = round(total - sum(parts.values()), 3)

@@ -266,7 +266,7 @@ case "${1:-main}" in
         { timeout 120 python3 benchmarks/stage_times.py --run docs/results/shear-reference-h100 --device $DEV \
             --steps 200 --repeats 200
           timeout 60 python3 benchmarks/stage_times.py --scene brazilian --device $DEV --steps 2000 --repeats 500
-          # the cohort's batched step against one disc's (#15: 350 us against 65 us on an H100)
+          # the cohort's batched step against one disc's (#15: ~91 us, an estimate, against 65 us on an H100)
           timeout 120 python3 benchmarks/stage_times.py --scene brazilian --preset tiny --n-worlds 1 20 --device $DEV \
             --steps 2000 --repeats 200
         } > "$LOGS/stages.log" 2>&1

@@ -17,9 +17,9 @@ noisy machine, count instructions instead (benchmarks/stage_instructions.py).
 one batched Model, as a cohort steps them (scenarios/batch_run.py), none of them waiting; K = 1
 is the single scene with its own kernels. For each K the line also gives the step as a run takes
 it, ``--steps`` steps replayed from the captured graphs (``graph``), which is what the cohort
-benchmark's "step" part pays: on an H100 a batched step of 20 tiny discs came to about 350 us
-(5.2 s for ~14 800 steps, benchmarks/RESULTS.md) against 65 us for one disc alone, far above the
-launch-bound cost the throughput table predicts for ~15 000 nodes; this says which stage.
+benchmark's "step" part pays (on an H100 the cohort's batched step came to about 91 us for 20
+tiny discs, once the compilation its timing held is taken out, against 65 us for one disc
+alone: an estimate, benchmarks/RESULTS.md; this measures it, stage by stage).
 """
 
 from __future__ import annotations
