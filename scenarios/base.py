@@ -157,10 +157,16 @@ class Scene:
     def kinetic_energy(self) -> float:
         """Kinetic energy of the free bodies, J/m."""
         m = self.model
-        qd = self.state.body_qd.numpy()
-        dyn = m.body_kinematic_np == 0
-        return 0.5 * float((m.body_mass_np[dyn] * (qd[dyn, 0] ** 2 + qd[dyn, 1] ** 2)).sum()
-                           + (m.body_inertia_np[dyn] * qd[dyn, 2] ** 2).sum())
+        # the free bodies' index, masses and inertias, once per model (a record reads this: the
+        # masks and their copies were a third of its cost for a tiny disc); the same arrays, so
+        # the same sums, bit for bit
+        free = getattr(self, "_free_bodies", None)
+        if free is None or free[0] is not m:
+            dyn = np.flatnonzero(m.body_kinematic_np == 0)
+            free = self._free_bodies = (m, dyn, m.body_mass_np[dyn], m.body_inertia_np[dyn])
+        _, dyn, mass, inertia = free
+        qd = self.state.body_qd.numpy()[dyn]
+        return 0.5 * float((mass * (qd[:, 0] ** 2 + qd[:, 1] ** 2)).sum() + (inertia * qd[:, 2] ** 2).sum())
 
     # -- checkpoints -------------------------------------------------------------------------------------
     def persisted(self) -> dict:

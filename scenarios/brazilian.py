@@ -225,9 +225,11 @@ class BrazilianScene(Scene):
     def _contact_width(self) -> float:
         """Width (m) of the top platen's contact patch: the spread of the nodes touching it."""
         m = self.model
-        part = self.state.contacts.slot_partner.numpy().reshape(m.n_nodes, m.slots)
-        lc = self.state.contacts.slot_lc.numpy().reshape(m.n_nodes, m.slots)
-        nodes = np.flatnonzero(((part == self.top) & (lc > 0)).any(axis=1))
+        # the slots loaded by the platen, then their nodes (a node holds one slot per partner,
+        # so no node comes twice; flat arrays: the reshape and any() were a third of a record)
+        c = self.state.contacts
+        loaded = np.flatnonzero((c.slot_partner.numpy() == self.top) & (c.slot_lc.numpy() > 0))
+        nodes = loaded // m.slots
         if len(nodes) < 2:
             return 0.0
         q = self.state.body_q.numpy()
