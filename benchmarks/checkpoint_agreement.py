@@ -32,7 +32,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from common import append_records, base_record, restored_run  # noqa: E402
+from common import append_records, base_record, restored_scene  # noqa: E402
 
 
 def step(args) -> int:
@@ -41,7 +41,8 @@ def step(args) -> int:
     if args.steps < 1 or args.every < 1 or args.steps % args.every:
         raise SystemExit(f"--steps ({args.steps}) must be a positive multiple of --every ({args.every})")
     init_warp()
-    model, sim, state, control = restored_run(args.run, args.device)
+    scene = restored_scene(args.run, args.device)
+    model, sim, state, control = scene.model, scene.sim, scene.state, scene.control
     free = model.body_kinematic_np == 0
     walls = np.flatnonzero(~free)
     start = state.step
@@ -50,14 +51,11 @@ def step(args) -> int:
     t0 = time.perf_counter()
     for _ in range(args.steps // args.every):
         sim.run(state, control, args.every)
-        q = state.body_q.numpy().astype(np.float64)
-        qd = state.body_qd.numpy().astype(np.float64)
-        poses.append(q[free])
+        poses.append(state.body_q.numpy().astype(np.float64)[free])
         reactions.append(state.mean_force()[walls])
         state.reset_mean_force()
-        broken.append(int(model.n_bonds - state.bond_intact.numpy()[: model.n_bonds].sum()))
-        kinetic.append(0.5 * float((model.body_mass_np[free] * (qd[free, 0] ** 2 + qd[free, 1] ** 2)).sum()
-                                   + (model.body_inertia_np[free] * qd[free, 2] ** 2).sum()))
+        broken.append(scene.broken_bonds())
+        kinetic.append(scene.kinetic_energy())
         steps.append(state.step - start)
     wall_s = time.perf_counter() - t0
     out = Path(args.out)

@@ -126,9 +126,9 @@ def stage_scene(scene: str, n: int = 1000, preset: str | None = None, device: st
     return s.model, s.sim, s.state, s.control
 
 
-def restored_run(run_dir: str, device: str = "cpu"):
-    """(model, sim, state, control) of the run folder ``run_dir`` at its newest checkpoint, on
-    ``device``, built as ``gouge-warp resume`` builds it; nothing is written to the folder."""
+def restored_scene(run_dir: str, device: str = "cpu"):
+    """The scene of the run folder ``run_dir`` at its newest checkpoint, on ``device``, built as
+    ``gouge-warp resume`` builds it; nothing is written to the folder."""
     from gouge_warp.io.checkpoint import latest_checkpoint
     from gouge_warp.scenarios.runner import Runner, scene_from_folder
 
@@ -138,6 +138,12 @@ def restored_run(run_dir: str, device: str = "cpu"):
     s = scene_from_folder(Path(run_dir), {"device": device, "vtk": False})
     Runner(s, progress=False).restore_from(run_dir, ckpt)
     print(f"{run_dir}: {s.name} at step {s.steps} ({ckpt.name})", flush=True)
+    return s
+
+
+def restored_run(run_dir: str, device: str = "cpu"):
+    """(model, sim, state, control) of restored_scene(run_dir, device)."""
+    s = restored_scene(run_dir, device)
     return s.model, s.sim, s.state, s.control
 
 

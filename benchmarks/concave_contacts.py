@@ -14,8 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from gouge_warp.io.checkpoint import latest_checkpoint
-from gouge_warp.scenarios.runner import Runner, scene_from_folder
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from common import restored_scene  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -23,8 +24,8 @@ def main(argv=None) -> int:
     run = Path(argv[0])
     steps = int(argv[1]) if len(argv) > 1 else 2000
     every = int(argv[2]) if len(argv) > 2 else 100
-    scene = scene_from_folder(run, {"device": "cpu"})
-    ck, _ = Runner(scene, False).restore_from(run, latest_checkpoint(run))
+    scene = restored_scene(run, "cpu")
+    start = scene.steps
     scene.sim.check_interval = 500
     m, st, c = scene.model, scene.state, scene.state.contacts
     samples = loaded = vertex = on_wall = 0
@@ -40,7 +41,7 @@ def main(argv=None) -> int:
         loaded += len(on)
         vertex += int(v.sum())
         on_wall += int((m.body_kinematic_np[part[on[v]]] != 0).sum())
-    print(f"{run} from step {int(ck['step'])}: {samples} samples every {every} steps: {loaded / samples:.0f} loaded "
+    print(f"{run} from step {start}: {samples} samples every {every} steps: {loaded / samples:.0f} loaded "
           f"contacts a sample, {vertex / samples:.2f} on a concave corner's vertex ({on_wall / samples:.2f} on a "
           f"wall's or block's)")
     return 0

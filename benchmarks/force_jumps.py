@@ -50,22 +50,21 @@ def main() -> int:
     b.add_wall(_tooth_wall(), name="target")
     model, sim, state, control = make(b, "cpu", dt_safety=args.dt_safety, gamma=0.0, mu_p=0.0)
     e0 = kinetic_energy(model, state)
-    where = {}  # each node's position at its jump (m)
     jumps, f_prev, s_prev = [], None, None
     for k in range(int(1600 * 0.7 / args.dt_safety)):  # (the landing's duration at any step)
         sim.run(state, control, 1)
         f, s = state.body_f_last.numpy()[0].astype(float), slots_now(model, state)
-        if f_prev is not None:
+        if f_prev is not None:  # (with every node's position, m)
             pos = state.body_q.numpy()[model.node_body_np][:, :2] + state.node_offset.numpy()
-            where[k] = pos
-            jumps.append((float(np.linalg.norm(f - f_prev)), k, f_prev, f, s_prev, s, kinetic_energy(model, state) / e0))
+            jumps.append((float(np.linalg.norm(f - f_prev)), k, f_prev, f, s_prev, s, kinetic_energy(model, state) / e0,
+                          pos))
         f_prev, s_prev = f, s
     sizes = np.array([j[0] for j in jumps])
     fmax = max(float(np.linalg.norm(j[3])) for j in jumps)
     print(f"offset {args.offset:g} A, tilt {args.tilt:g} rad, dt_safety {args.dt_safety:g}: KE/E0 - 1 after the "
           f"bounce {100 * (kinetic_energy(model, state) / e0 - 1):+.3f} %; largest force {fmax:.4g} N/m, median change "
           f"a step {np.median(sizes[sizes > 0]):.3g} N/m")
-    for size, k, fa, fb, sa, sb, ke in sorted(jumps, key=lambda j: -j[0])[: args.top]:
+    for size, k, fa, fb, sa, sb, ke, pos in sorted(jumps, key=lambda j: -j[0])[: args.top]:
         print(f"step {k}: the projectile's force {np.round(fa[:2], 1)} -> {np.round(fb[:2], 1)} N/m (a change of "
               f"{size / fmax:.1%} of the largest), KE/E0 {ke:.5f}")
         for key in sorted(set(sa) | set(sb)):
@@ -74,7 +73,7 @@ def main() -> int:
                 def show(x):
                     return "none" if x is None else (f"segment {x[0]}, gap {x[1]:.4e} m, normal {x[2]}, fn {x[3]:.4e} "
                                                       f"N/m, fn/|gap| {x[3] / max(abs(x[1]), 1e-300):.4e} Pa")
-                x, y = where[k][key[0]]
+                x, y = pos[key[0]]
                 print(f"    node {key[0]} (of body {int(model.node_body_np[key[0]])}, at ({x:.4e}, {y:.4e}) m) "
                       f"against body {key[1]}: {show(a)}\n        -> {show(c)}")
     return 0

@@ -72,16 +72,13 @@ def batched_discs(k: int, preset: str | None, device: str):
     builds them; k = 1: the single scene (its own, unbatched kernels)."""
     if k == 1:
         return stage_scene("brazilian", None, preset, device)
-    import numpy as np
-
     from gouge_warp.scenarios.batch_run import BatchRunner
     from gouge_warp.scenarios.brazilian import BrazilianScene
 
     scenes = [BrazilianScene(BrazilianScene.configure(preset, None, {"device": device, "vtk": False, "seed": s}))
               for s in range(k)]
     batch = BatchRunner(scenes, progress=False)
-    batch.build()
-    batch.state.step_until.assign(np.full(k, 2**31 - 1, dtype=np.int32))  # (no world waits)
+    batch.build()  # (no world waits until a cohort's loop sets step_until: tests/test_batch.py)
     return batch.model, batch.sim, batch.state, batch.control
 
 
