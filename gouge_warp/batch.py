@@ -300,7 +300,7 @@ class WorldState:
         st[StatusEntry.REBUILDS] = int(self.batch.host.of(self.shared.contacts.rebuild_count)[self.world])
         return st
 
-    def load_arrays(self, arrays) -> None:
+    def load_arrays(self, arrays, new_grid: bool = False) -> None:
         raise NotImplementedError("a batched world is not restored in place: resume its own run folder "
                                   "(gouge-warp resume), which continues it as a single scene")
 

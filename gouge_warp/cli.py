@@ -153,7 +153,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("run_dir")
     s.add_argument("--quiet", action="store_true")
     s.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
-                   help="change a run-control parameter for this segment: max_wall_time_s, checkpoint_every_s")
+                   help="change a run-control parameter for this segment: max_wall_time_s, max_steps, "
+                        "checkpoint_every_s, device, or overlap_fraction (the overlap guard: a run stopped "
+                        "on it goes on with a larger one; the physics stays the saved one)")
     s.set_defaults(func=cmd_resume)
     t = sub.add_parser("status", help="how far a run got: finished, stopped, failed or running, its last record "
                                               "(of a sweep or cohort folder: each case's state)")

@@ -19,6 +19,9 @@ from .kernels.broadphase import grid_struct
 from .kernels.data import fill, structs_for
 from .kernels.narrowphase import candidates_struct
 
+# the fields sized by the grid's cells: a model with another cell layout cannot load them
+GRID_CELL_FIELDS = ("cell_count", "cell_items")
+
 FIELDS = (
     # the grid (rebuilt rarely: its lists are history)
     Field("build_q", "vec3", "n_bodies", "m, m, rad", "body poses at the last grid build", init="model:body_q0"),
@@ -113,5 +116,8 @@ class Contacts:
     def arrays(self):
         return host_arrays(self, FIELDS)
 
-    def load_arrays(self, arrays) -> None:
-        load_host_arrays(self, FIELDS, arrays)
+    def load_arrays(self, arrays, new_grid: bool = False) -> None:
+        """The checkpointed fields from host arrays; with ``new_grid``, all but the grid's cells
+        (another cell layout: the caller has the grid rebuilt)."""
+        fields = tuple(f for f in FIELDS if f.name not in GRID_CELL_FIELDS) if new_grid else FIELDS
+        load_host_arrays(self, fields, arrays)

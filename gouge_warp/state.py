@@ -119,10 +119,18 @@ class State:
         """Host copies of every checkpointed field, the contacts' included (what a checkpoint stores)."""
         return host_arrays(self, FIELDS) | self.contacts.arrays()
 
-    def load_arrays(self, arrays: dict[str, np.ndarray]) -> None:
-        """Overwrite the checkpointed fields from host arrays (a checkpoint), checking shapes."""
+    def load_arrays(self, arrays: dict[str, np.ndarray], new_grid: bool = False) -> None:
+        """Overwrite the checkpointed fields from host arrays (a checkpoint), checking shapes.
+
+        new_grid: the model's grid is not the checkpoint's (a resume that changed the overlap
+        guard, which sizes the cells): every field but the grid's is loaded, and the first step
+        builds the grid afresh from the loaded poses (a rebuild at another step changes no
+        force: tests/test_scenes.py)."""
         load_host_arrays(self, FIELDS, arrays)
-        self.contacts.load_arrays(arrays)
+        self.contacts.load_arrays(arrays, new_grid)
+        if new_grid:
+            self.contacts.rebuild_flag.fill_(1)
+            return
         # the node lists are not stored: made again from the loaded grid and its build's poses
         remake_node_lists(self.model, self)
 

@@ -46,6 +46,7 @@ class Runner:
         self.wall_time_before_s = 0.0  # wall time of the segments before a resume, s
         self._t_start = time.perf_counter()
         self._geometry_note = None  # where a resume's polygons came from, for run.log (build sets it)
+        self._guard_note = None  # a resume's change of the overlap guard, for run.log (restore_from sets it)
         self.stop_request = StopRequest()  # set by Ctrl-C or SIGTERM inside _loop (scenarios/interrupt.py)
 
     # -- build ------------------------------------------------------------------------------------
@@ -130,6 +131,12 @@ class Runner:
                        device_description(scene.device))
         if self._geometry_note:
             scene.log.info(self._geometry_note)
+        if self._guard_note:
+            # config.json keeps the guard the run goes on with, so that a later resume keeps it
+            # too (run.log says at which step it changed)
+            scene.log.info(self._guard_note)
+            saved = json.loads((self.folder.path / "config.json").read_text())
+            self.folder.write_config(saved | {"overlap_fraction": self._guard()})
         return self._loop()
 
     def restore_from(self, out: str | Path, ckpt_path: Path) -> tuple[dict, dict]:
@@ -154,9 +161,20 @@ class Runner:
             if recovered is not None:
                 ckpt = ckpt | {"packing": stored | recovered}
                 geometry = recovered
-        self.build(cell_capacity=int(ckpt["fingerprint"]["cell_capacity"]), geometry=geometry)
+        # A resume that changed the overlap guard (RESUME_OVERRIDES) has another grid: the cells
+        # are sized to cover the guard. It sizes its own cells and builds the grid afresh at its
+        # first step; the guard changes no step it lets through, and a rebuild at another step
+        # changes no force (tests/test_scenes.py), so the run goes on as it would have with this
+        # guard from the start.
+        saved_guard = self._saved_guard(out)
+        new_guard = self._guard()
+        new_grid = saved_guard != new_guard
+        self.build(cell_capacity=None if new_grid else int(ckpt["fingerprint"]["cell_capacity"]), geometry=geometry)
         scene.sim = type(scene.sim)(scene.model, dt=float(ckpt["dt"]), check_interval=scene.sim.check_interval)
-        extra = restore(scene.model, scene.state, scene.control, ckpt, round_off=True)
+        extra = restore(scene.model, scene.state, scene.control, ckpt, round_off=True, new_grid=new_grid)
+        if new_grid:
+            self._guard_note = (f"overlap guard changed on resume: overlap_fraction {saved_guard:g} -> {new_guard:g} "
+                                f"({scene.model.overlap_limit:.3g} m); the grid is built afresh")
         self.steps = extra.get("steps", self.steps)
         self.wall_time_before_s = extra.get("wall_time_before_s", self.wall_time_before_s)
         self.segments = extra.get("segments", self.segments) + 1
@@ -166,6 +184,16 @@ class Runner:
         return ckpt, extra
 
     # -- pieces -------------------------------------------------------------------------------------
+    def _guard(self) -> float:
+        """The overlap guard this scene runs with (its config's, else the scene class's default)."""
+        c = self.scene.config
+        return float(self.scene.overlap_fraction if c["overlap_fraction"] is None else c["overlap_fraction"])
+
+    def _saved_guard(self, out: str | Path) -> float:
+        """The overlap guard the run in ``out`` ran with so far (its config.json's)."""
+        saved = json.loads((Path(out) / "config.json").read_text()).get("overlap_fraction")
+        return float(self.scene.overlap_fraction if saved is None else saved)
+
     def _check_writers(self) -> None:
         """Fail before anything is built when a product's writer is missing (not after hours)."""
         if self.scene.config["vtk"]:
@@ -373,8 +401,10 @@ def run_scene(scene, out: str | Path, progress: bool | None = None) -> dict:
 
 
 # run control only: the physics is the saved one. The device may change (a run started on a CPU
-# core goes on on a GPU, or back): it moves the result only by the order of the atomics.
-RESUME_OVERRIDES = ("max_wall_time_s", "max_steps", "checkpoint_every_s", "device")
+# core goes on on a GPU, or back): it moves the result only by the order of the atomics. The
+# overlap guard may change too: it stops a run and sizes the grid, but changes no step it lets
+# through (tests/test_scenes.py), so a run stopped on it can go on with a larger one.
+RESUME_OVERRIDES = ("max_wall_time_s", "max_steps", "checkpoint_every_s", "device", "overlap_fraction")
 
 
 def _library_versions() -> dict:

@@ -389,5 +389,23 @@ def test_bad_input_cli_resume_of_a_folder_that_is_no_run(tmp_path, capsys):
     assert re.search(r"gouge-warp: error: .*nothing is not a run folder", capsys.readouterr().err)
 
 
+def test_resume_help_names_every_parameter_resume_may_change_and_refuses_the_rest(tmp_path, capsys):
+    """The help of `resume --set` lists what RESUME_OVERRIDES allows (it named two of the four), and
+    a physics parameter (the contact stiffness) is refused by name."""
+    from gouge_warp.scenarios.runner import RESUME_OVERRIDES, resume_run
+
+    sub = next(a for a in cli.build_parser()._actions if isinstance(a, __import__("argparse")._SubParsersAction))
+    text = sub.choices["resume"].format_help()
+    assert all(name in text for name in RESUME_OVERRIDES), text
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text('{"scene": "oedometer"}')
+    (run / "checkpoints").mkdir()
+    with pytest.raises(ValueError, match="resume can change only .*; not k_n"):
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr("gouge_warp.io.checkpoint.latest_checkpoint", lambda d: run / "checkpoints" / "ckpt.h5")
+            resume_run(run, progress=False, overrides={"k_n": 4e15})
+
+
 def test_bad_input_matrix_is_large():
     assert len(CASES) + len(FILE_CASES) + len(CLI_CASES) >= 20

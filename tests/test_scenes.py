@@ -432,6 +432,47 @@ def _skip_if_only_the_packages_moved_the_sample(run, ckpt):
                 f"the scene code")
 
 
+def test_the_overlap_guard_stops_a_run_and_changes_no_step_it_lets_through(tmp_path):
+    """overlap_fraction sets the guard, the penetration limit (1.5 x) and the grid's boxes and cell
+    size, but no force: a run with the guard doubled takes the same steps, bit for bit on the
+    CPU, on another grid. (The H100's oedometer reference stopped on the default guard at 4.2 %,
+    2026-12-22; its rerun with 0.4 is the same physics up to that point.)"""
+    runs = {}
+    for guard in (0.2, 0.4):
+        scene = _micro_oedometer(overlap_fraction=guard)
+        runs[guard] = (run_scene(scene, tmp_path / f"g{guard}", progress=False), scene.model.n_cells)
+    (a, cells_a), (b, cells_b) = runs[0.2], runs[0.4]
+    assert cells_a != cells_b  # another grid
+    assert (tmp_path / "g0.2" / "series.csv").read_text() == (tmp_path / "g0.4" / "series.csv").read_text()
+    assert {k: v for k, v in a.items() if k != "wall_time_s"} == {k: v for k, v in b.items() if k != "wall_time_s"}
+
+
+def _micro_oedometer(**kw):
+    from gouge_warp.scenarios.oedometer import OedometerScene
+
+    micro = dict(snapshot_every=0, vtk=False, n_grains=2, box_size=40e-6, grain_diameter=18e-6, max_strain=0.01,
+                 wall_velocity=2.0, approach_velocity=2.0, map_strains="0.01", device="cpu")
+    return OedometerScene(OedometerScene.configure("small", None, micro | kw))
+
+
+def test_a_run_resumed_with_another_overlap_guard_goes_on_as_if_it_had_it_from_the_start(tmp_path):
+    """`gouge-warp resume DIR --set overlap_fraction=0.4`: the grid is sized for the new guard and
+    built afresh at the first step; the run goes on bit for bit as one made with that guard (on the
+    CPU), config.json keeps the new guard for later resumes, and run.log says where it changed."""
+    full = tmp_path / "full"
+    run_scene(_micro_oedometer(overlap_fraction=0.4), full, progress=False)
+    cut = tmp_path / "cut"
+    stopped = run_scene(_micro_oedometer(max_wall_time_s=1e-6), cut, progress=False)  # the default guard, 0.2
+    assert stopped["stopped"] is True
+    assert resume_run(cut, progress=False, overrides={"overlap_fraction": 0.4, "max_wall_time_s": None}) == 0
+    assert (full / "series.csv").read_text() == (cut / "series.csv").read_text()
+    sa, sb = (json.loads((p / "summary.json").read_text()) for p in (full, cut))
+    assert {k: sa[k] for k in sa if k not in ("wall_time_s", "run_segments")} == \
+        {k: sb[k] for k in sb if k not in ("wall_time_s", "run_segments")}
+    assert json.loads((cut / "config.json").read_text())["overlap_fraction"] == 0.4
+    assert "overlap guard changed on resume: overlap_fraction 0.2 -> 0.4" in (cut / "run.log").read_text()
+
+
 def test_the_committed_oedometer_reference_checkpoint_still_resumes(tmp_path):
     """docs/results/oedometer-reference-cpu (a partial CPU reference run, first written before the
     Runner, continued since) resumes with the current scene code from its newest checkpoint: the

@@ -163,13 +163,23 @@ def packing_from_run_file(path: str | Path, fingerprint: Mapping) -> dict[str, n
     return tables
 
 
-def check_fingerprint(model, ckpt: Mapping, source: str = "the checkpoint", round_off: bool = False) -> None:
+# the fingerprint's entries that describe the grid, not the physics (a model with another
+# overlap guard has other cells and the same bodies, bonds and law)
+GRID_KEYS = ("n_cells", "cell_capacity")
+
+
+def check_fingerprint(model, ckpt: Mapping, source: str = "the checkpoint", round_off: bool = False,
+                      new_grid: bool = False) -> None:
     """Raise CheckpointMismatchError naming every count or table that differs.
 
     round_off: accept a model whose geometry and bond tables differ from the checkpoint's by
     round-off only (a resume on another machine regenerates the sample with its own numpy),
-    with a warning; the counts, the grid and the law must still match exactly."""
-    mine, theirs = model_fingerprint(model), ckpt["fingerprint"]
+    with a warning; the counts, the grid and the law must still match exactly.
+    new_grid: the grid's counts may differ (GRID_KEYS): the state is restored without its grid."""
+    mine, theirs = model_fingerprint(model), dict(ckpt["fingerprint"])
+    if new_grid:
+        for k in GRID_KEYS:
+            mine.pop(k, None), theirs.pop(k, None)
     diff = [k for k in sorted(set(mine) | set(theirs)) if mine.get(k) != theirs.get(k)]
     why = ""
     if diff and round_off and set(diff) <= {"geometry_sha256", "bonds_sha256"}:
@@ -329,18 +339,21 @@ def load_checkpoint(path: str | Path) -> dict:
     )
 
 
-def restore(model, state, control, ckpt: Mapping, round_off: bool = False) -> dict:
+def restore(model, state, control, ckpt: Mapping, round_off: bool = False, new_grid: bool = False) -> dict:
     """Put a loaded checkpoint back into ``state`` and ``control`` (in place); return its extra.
 
     The arrays are overwritten in place, so a Simulator that already stepped this state keeps
     working. Raises CheckpointMismatchError if the checkpoint belongs to another model (with
     ``round_off``, tables that differ by round-off only are accepted: check_fingerprint).
+    ``new_grid``: the model's grid may differ from the checkpoint's (another overlap guard); it
+    is built afresh at the first step (State.load_arrays).
     """
-    check_fingerprint(model, ckpt, source=str(ckpt.get("path", "the checkpoint")), round_off=round_off)
+    check_fingerprint(model, ckpt, source=str(ckpt.get("path", "the checkpoint")), round_off=round_off,
+                      new_grid=new_grid)
     missing = [k for k in REQUIRED_HISTORY_FIELDS if k not in ckpt["state"]]
     if missing:
         raise CheckpointError(f"checkpoint lacks state fields {missing}")
-    state.load_arrays(ckpt["state"])
+    state.load_arrays(ckpt["state"], new_grid=new_grid)
     try:
         control.load_host_arrays(ckpt["control"])
     except ValueError as e:
