@@ -1,7 +1,7 @@
 """How far a run on one device is from the same run on another: the same scene, configuration and
 commit, e.g. the quick Brazilian disc on the CPU and on CUDA.
 
-    python benchmarks/device_agreement.py RUN_A RUN_B [--label quick-brazilian]
+    python benchmarks/device_agreement.py RUN_A RUN_B [--label quick-brazilian] [--allow-absent]
 
 RUN_A and RUN_B are finished run folders (``gouge-warp run ... --device cpu --out RUN_A`` and the
 same with ``--device cuda``). The script checks that they ran the same configuration (everything
@@ -71,15 +71,35 @@ def sample_difference(a: Path, b: Path) -> float | None:
     return worst
 
 
-def compare(a: Path, b: Path) -> dict:
+def config_differences(ca: dict, cb: dict, allow_absent: bool = False) -> tuple[list[str], list[str]]:
+    """The configuration keys whose values differ (provenance aside), and those that only one of
+    the two configurations has. With ``allow_absent`` a key that one side lacks is not a
+    difference (a run older than the parameter: its config.json was written before it existed,
+    and the code that resumed it used the parameter's default), nor is it inside a dict value
+    (the units table)."""
+    absent = sorted((set(ca) ^ set(cb)) - PROVENANCE)
+    differ = []
+    for k in sorted((set(ca) | set(cb)) - PROVENANCE):
+        x, y = ca.get(k), cb.get(k)
+        if allow_absent and (k not in ca or k not in cb):
+            continue
+        if allow_absent and isinstance(x, dict) and isinstance(y, dict):
+            x, y = ({n: v for n, v in d.items() if n in x and n in y} for d in (x, y))
+        if x != y:
+            differ.append(k)
+    return differ, absent
+
+
+def compare(a: Path, b: Path, allow_absent: bool = False) -> dict:
     """The differences between run folders a and b (see the module docstring)."""
     for run in (a, b):
         if not (run / "summary.json").exists():
             raise ValueError(f"{run} has no summary.json: compare finished runs only")
     ca, cb = (json.loads((r / "config.json").read_text()) for r in (a, b))
-    differ = sorted(k for k in set(ca) | set(cb) if k not in PROVENANCE and ca.get(k) != cb.get(k))
+    differ, absent = config_differences(ca, cb, allow_absent)
     if differ:
-        raise ValueError(f"the runs differ in configuration, not only in device: {', '.join(differ)}")
+        raise ValueError(f"the runs differ in configuration, not only in device: {', '.join(differ)}"
+                         + (" (--allow-absent passes the keys one side lacks)" if set(differ) & set(absent) else ""))
     sa, sb = (json.loads((r / "summary.json").read_text()) for r in (a, b))
     summary = {}
     for key in sorted(set(sa) & set(sb)):
@@ -104,7 +124,7 @@ def compare(a: Path, b: Path) -> dict:
         over = np.nonzero(rel > 1e-6)[0]
         columns[name] = {"max_relative": float(rel.max()) if n else 0.0,
                          "first_record_over_1e-6": int(over[0]) if len(over) else None}
-    return dict(run_a=str(a), run_b=str(b), sample_max_difference_m=sample_difference(a, b),
+    return dict(run_a=str(a), run_b=str(b), sample_max_difference_m=sample_difference(a, b), absent_keys=absent,
                 device_a=ca.get("device_description"), device_b=cb.get("device_description"),
                 commit_a=ca.get("code_commit"), commit_b=cb.get("code_commit"), records_a=len(next(iter(ra.values()))),
                 records_b=len(next(iter(rb.values()))), records_compared=n, summary=summary, series=columns)
@@ -115,11 +135,16 @@ def main() -> int:
     ap.add_argument("run_a", type=Path)
     ap.add_argument("run_b", type=Path)
     ap.add_argument("--label", default=None, help="a name for the case in the record")
+    ap.add_argument("--allow-absent", action="store_true",
+                    help="pass configuration keys that only one run has (an older run, made before the "
+                         "parameter existed); they are listed")
     ap.add_argument("--no-save", action="store_true")
     args = ap.parse_args()
-    out = compare(args.run_a, args.run_b)
+    out = compare(args.run_a, args.run_b, args.allow_absent)
     print(f"{out['device_a']} vs {out['device_b']} (commits {out['commit_a']}, {out['commit_b']}); "
           f"{out['records_compared']} records compared ({out['records_a']} and {out['records_b']})")
+    if out["absent_keys"]:
+        print(f"configuration keys only one run has (passed): {', '.join(out['absent_keys'])}")
     gap = out["sample_max_difference_m"]
     if gap is None:
         print("samples: not compared (a run folder without run.h5)")

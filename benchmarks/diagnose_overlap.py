@@ -3,32 +3,29 @@ overlap guard: node, bodies, segment, contact length, gap history.
 
     python benchmarks/diagnose_overlap.py RUN_DIR STOP_STEP FAST_FORWARD_TO_STEP
 
+Each line of the history: step, slot, gap (m), contact length (m), partner body, partner segment,
+bond (-1 none), normal force (N/m), wedge half (0 none, 1 previous, 2 next).
+
 The run is fast-forwarded without its records: right for a phase whose controls do not change
 between records (the oedometer's loading: the fast-forwarded reference stopped at the very step
 the recorded run did, 1 392 926). Used for docs/shear_and_oedometer.md, "Oedometer reference on
 one CPU core".
 """
-import json
 import sys
 from pathlib import Path
+
 import numpy as np
-from gouge_warp.config import resolve
-from gouge_warp.io.checkpoint import latest_checkpoint, load_checkpoint, restore
-from gouge_warp.scenarios import scene_class
-from gouge_warp.scenarios.runner import Runner
-from gouge_warp.errors import InstabilityError
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import restored_scene  # noqa: E402
+
+from gouge_warp.errors import InstabilityError  # noqa: E402
 
 run = Path(sys.argv[1]); until = int(sys.argv[2])
-saved = json.loads((run / "config.json").read_text())
-cls = scene_class(saved["scene"])
-names = {p.name for p in cls.params()}
-cfg = resolve(cls.params(), {k: v for k, v in saved.items() if k in names}, None, {"device": "cpu"})
-cfg["preset"] = saved.get("preset")
-scene = cls(cfg); r = Runner(scene, False); r.build()
-ck = load_checkpoint(latest_checkpoint(run))
-scene.sim = type(scene.sim)(scene.model, dt=float(ck["dt"]), check_interval=1)
-extra = restore(scene.model, scene.state, scene.control, ck)
-scene.restore_persisted(extra); scene.apply_controls()
+# (restored as `gouge-warp resume` restores it: a sample this machine regenerates a few nm away
+# from the checkpoint's, as the H100's oedometer of 2026-12-22 is here, goes on with the
+# checkpoint's polygons; the script built its scene from config.json before, and refused it)
+scene = restored_scene(str(run), "cpu")
 m, st, c = scene.model, scene.state, scene.state.contacts
 print("from step", st.step, "overlap_limit", m.overlap_limit, "penetration_limit", m.penetration_limit)
 S = m.slots
@@ -42,14 +39,15 @@ def worst():
     gap = c.slot_gap.numpy(); lc = c.slot_lc.numpy(); part = c.slot_partner.numpy()
     act = (lc > 0) & (part >= 0)
     k = np.flatnonzero(act)[np.argmin(gap[act])]
-    return k, gap[k], lc[k], part[k], int(c.candidate_segment.numpy()[k]), int(c.slot_bond.numpy()[k]), float(c.slot_fn.numpy()[k])
+    return (k, gap[k], lc[k], part[k], int(c.candidate_segment.numpy()[k]), int(c.slot_bond.numpy()[k]),
+            float(c.slot_fn.numpy()[k]), int(c.slot_wedge.numpy()[k]))
 while st.step < until:
     try:
         scene.sim.run(st, scene.control, 1)
     except InstabilityError as e:
         print("TRIPPED at", st.step, e); break
-    k, g, lc, p, seg, bond, fn = worst()
-    hist.append((st.step, k, g, lc, p, seg, bond, fn))
+    k, g, lc, p, seg, bond, fn, wedge = worst()
+    hist.append((st.step, k, g, lc, p, seg, bond, fn, wedge))
     if g < -0.6 * m.overlap_limit and len(hist) % 20 == 0:
         print(hist[-1])
 for h in hist[-40:]:

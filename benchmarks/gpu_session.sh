@@ -25,12 +25,17 @@
 #   (MAIN_END=330) chained with TP_N="1000 16000 64000 250000" TP_T=110 TP_SAVE=1 COHORT_N=20 ... bench;
 #   TP_PLAIN=0 STAGES=1 ... bench; BONDED_N=... bonded twice: the new law's shear reference
 #   finished in one 1430 s segment, with the stage profile, cohort and bonded figures beside it.
-# The next lease: the oedometer reference under 2bde70f's law (REFS=oedometer, ~4 min) and the
-#   Brazilian at 1 mm/s (REFS=brazilian, ~14 min), then TP_COND=1 TP_GRAPH=64 TP_N_VAR="1000 16000"
-#   TP_PLAIN=0 STAGES=1 ... bench (#14's graph variants; the stage profile now times the cohort's
-#   batched step against one disc's), COHORT_N=20 again after any change to the batch loop,
-#   and FLOOR_N=1000000 FLOOR_T=150 ... bonded (the 1e6 floor that ran out of time); AGREE_CKPT=1
-#   in any bench call (the shear state stepped on from one checkpoint on CUDA, ~10 s).
+# The lease of 2026-12-22 14:30 (1800 s, an H100): a1, a0, a2..a15; REFS="oedometer brazilian"
+#   REF_WALL=1100 TESTS_T=480 MAIN_END=575 ... refs; ... poll 520 (the Brazilian at 1 mm/s finished
+#   in 891 s; the oedometer stopped on the overlap guard at 4.2 %); stop; TP_PLAIN=0 STAGES=1
+#   AGREE_CKPT=1 COHORT_N=20 ... bench; TP_COND=1 TP_GRAPH=64 ... bench; FLOOR_N=1000000 ... bonded;
+#   then the CUDA tests by file (the whole suite ran over three calls: 109 passed, 2 skipped).
+# The next lease: the oedometer reference twice side by side, REFS="oedometer oedometer:oedguard04"
+#   SET_oedguard04="--set overlap_fraction=0.4" ... refs (~5 min; does the curve to 6 % depend on
+#   the guard?), with TESTS_T=420 for the whole CUDA suite in one run beside them; then
+#   COHORT_N=20 COHORT_PRESET=quick ... bench (a cohort that steps longer between records: #15's
+#   10x), and AGREE_CKPT=1 again after any kernel change (the shear state stepped on from one
+#   checkpoint on CUDA, ~10 s; compare with .gpu/agree/cpu-shear-ref.npz).
 # Costs measured on an H100
 # (RESULTS.md): shear reference 24 min (1430 s under 2bde70f's law; ~15 min under the first law),
 # oedometer ~4 min, Brazilian at 1 mm/s ~14 min (both the first law's), each alone; 30 device minutes hold the shear reference with a
@@ -151,7 +156,16 @@ start_sweeps() {
   done
 }
 
-case "${1:-main}" in
+# (no default mode: a bare `bash benchmarks/gpu_session.sh`, meant as a no-op, ran `main` on
+# 2026-12-22 and restarted the shear and oedometer references over the call's own runs)
+case "${1:-}" in
+  stop)
+    # the background reference runs and studies of earlier calls, stopped (SIGTERM: each writes
+    # its checkpoint and stops cleanly); the patterns end in a bracket so that pkill -f does not
+    # match this shell's own command line, which holds them (a plain `pkill -f speed_vs_error`
+    # in a call's command killed that call, 2026-12-22)
+    pkill -f "gouge_warp (ru[n]|resum[e]|swee[p])"; pkill -f "speed_vs_erro[r]"; sleep 5
+    pgrep -af "gouge_warp (ru[n]|resum[e]|swee[p])" || echo "no reference run left" ;;
   main)
     nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$LOGS/gpu.txt" 2>&1
     [ -n "${SKIP_SETUP:-}" ] || setup > "$LOGS/setup.log" 2>&1 || { cat "$LOGS/setup.log"; exit 1; }
@@ -376,5 +390,5 @@ case "${1:-main}" in
     cd /tmp/tree 2>/dev/null; env_on
     wait_until "${2:-560}"
     progress; pack ;;
-  *) echo "usage: gpu_session.sh main|refs|resume|check|tests|bench|bonded|stage-runs|continue|poll [seconds]|carry"; exit 2 ;;
+  *) echo "usage: gpu_session.sh main|stop|refs|resume|check|tests|bench|bonded|stage-runs|continue|poll [seconds]|carry"; exit 2 ;;
 esac

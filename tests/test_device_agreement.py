@@ -44,3 +44,15 @@ def test_runs_from_samples_that_differ_are_told_apart(finished_run, tmp_path):
     assert device_agreement.compare(finished_run, moved)["sample_max_difference_m"] == pytest.approx(2.5e-7, rel=1e-6)
     (moved / "run.h5").unlink()
     assert device_agreement.sample_difference(finished_run, moved) is None  # nothing to compare with
+
+
+def test_a_key_one_older_run_lacks_passes_only_when_allowed_and_a_changed_value_never():
+    """An older run's config.json may lack a parameter added since (the 1 mm/s disc's first segment
+    predates `unloaded_fraction`): refused unless --allow-absent, and listed; a value that differs
+    stays a difference either way, inside the units table too."""
+    new = {"k_n": 5.6e15, "unloaded_fraction": 0.01, "units": {"k_n": "Pa/m", "unloaded_fraction": "-"}}
+    old = {"k_n": 5.6e15, "units": {"k_n": "Pa/m"}}
+    assert device_agreement.config_differences(old, new) == (["units", "unloaded_fraction"], ["unloaded_fraction"])
+    assert device_agreement.config_differences(old, new, allow_absent=True) == ([], ["unloaded_fraction"])
+    changed = dict(old, k_n=4.2e15, units={"k_n": "N/m^2"})
+    assert device_agreement.config_differences(changed, new, allow_absent=True)[0] == ["k_n", "units"]
