@@ -1,18 +1,19 @@
 #!/usr/bin/env bash
 # The GPU work of a session, in the few calls of the device tool (see ../shared/gpu/README.md).
 # The machine is given back 30 s after a call, so the calls follow each other at once:
-#   calls 1-16 (carry .gpu/aN, N = 1, 0, 2..15): mkdir -p /tmp/wparts && cp -r .gpu/aN/* /tmp/wparts/
-#   call 17 (carry .gpu/b):  GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh MODE
-# Warp's GPU build, ~79 MiB, goes over in sixteen parts since 2026-12-22 (five a lease before:
-# eight): ../shared/gpu/stage-warp writes two; joined into one file and re-split with
-# `split -n 16 -d -a 2 FILE part_` (split cannot size a pipe) into part_00..14 in a1..a15 and
-# part_15 in b; the wheels (shapely) go in a0/w, a call of their own. Every call's carry plus the
-# tree must stay within 64 MiB, and the tree holds the reference runs' files: 57.3 MB at the
-# shear reference of 2bde70f's law (docs/results/shear-reference-h100, 27.5 MB with its run file
-# and final checkpoint). With twelve parts (6.9 MB each) a call of 56.5 + 6.9 MB went, one of
-# 56.5 + 10.4 MB (eight parts) was refused, so keep tree + part under ~63 MB: b is 5.2 MB now.
+#   calls 1-20 (carry .gpu/aN, N = 1, 0, 2..19): mkdir -p /tmp/wparts && cp -r .gpu/aN/* /tmp/wparts/
+#   call 21 (carry .gpu/b):  GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh MODE
+# Warp's GPU build, ~79 MiB, goes over in twenty parts since 2026-12-22 15:40 (sixteen that day
+# before, five a lease before that: eight): ../shared/gpu/stage-warp writes two; joined into one
+# file and re-split with `split -n 20 -d -a 2 FILE part_` (split cannot size a pipe) into
+# part_00..18 in a1..a19 and part_19 in b; the wheels (shapely) go in a0/w, a call of their own.
+# Every call's carry plus the tree must stay within 64 MiB, and the tree holds the reference
+# runs' files: 58.3 MB since the Brazilian and oedometer results of 2026-12-22 (the shear
+# reference's docs/results/shear-reference-h100 is 27.5 MB with its run file and final
+# checkpoint). With twelve parts (6.9 MB each) a call of 56.5 + 6.9 MB went, one of 56.5 + 10.4
+# MB (eight parts) was refused, so keep tree + part under ~63 MB: a part is 4.1 MB now.
 #   (`bash benchmarks/gpu_session.sh carry`, here, says whether each call's carry fits first)
-#   call 18..:              GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh poll 560
+#   call 22..:              GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh poll 560
 # or, for the reference runs alone: REFS="shear oedometer" REF_WALL=540 ... gpu_session.sh refs
 # (SCENE:TAG runs a second case of a scene into TAG-reference; SET_TAG="--set key=value ..." adds
 # settings to that run),
@@ -25,7 +26,7 @@
 #   (MAIN_END=330) chained with TP_N="1000 16000 64000 250000" TP_T=110 TP_SAVE=1 COHORT_N=20 ... bench;
 #   TP_PLAIN=0 STAGES=1 ... bench; BONDED_N=... bonded twice: the new law's shear reference
 #   finished in one 1430 s segment, with the stage profile, cohort and bonded figures beside it.
-# The lease of 2026-12-22 14:30 (1800 s, an H100): a1, a0, a2..a15; REFS="oedometer brazilian"
+# The lease of 2026-12-22 14:30 (1800 s, an H100): a1, a0, a2..a15 (sixteen parts then); REFS="oedometer brazilian"
 #   REF_WALL=1100 TESTS_T=480 MAIN_END=575 ... refs; ... poll 520 (the Brazilian at 1 mm/s finished
 #   in 891 s; the oedometer stopped on the overlap guard at 4.2 %); stop; TP_PLAIN=0 STAGES=1
 #   AGREE_CKPT=1 COHORT_N=20 ... bench; TP_COND=1 TP_GRAPH=64 ... bench; FLOOR_N=1000000 ... bonded;
