@@ -31,12 +31,14 @@
 #   in 891 s; the oedometer stopped on the overlap guard at 4.2 %); stop; TP_PLAIN=0 STAGES=1
 #   AGREE_CKPT=1 COHORT_N=20 ... bench; TP_COND=1 TP_GRAPH=64 ... bench; FLOOR_N=1000000 ... bonded;
 #   then the CUDA tests by file (the whole suite ran over three calls: 109 passed, 2 skipped).
-# The next lease: the oedometer reference twice side by side, REFS="oedometer oedometer:oedguard04"
-#   SET_oedguard04="--set overlap_fraction=0.4" ... refs (~5 min; does the curve to 6 % depend on
-#   the guard?), with TESTS_T=420 for the whole CUDA suite in one run beside them; then
-#   COHORT_N=20 COHORT_PRESET=quick ... bench (a cohort that steps longer between records: #15's
-#   10x), and AGREE_CKPT=1 again after any kernel change (the shear state stepped on from one
-#   checkpoint on CUDA, ~10 s; compare with .gpu/agree/cpu-shear-ref.npz).
+# The next lease: the oedometer reference with the guard at 0.4 from the start,
+#   REFS="oedometer:oedguard04" SET_oedguard04="--set overlap_fraction=0.4" ... refs (~5 min): the
+#   default guard stops it at 4.2 % (this lease); the H100's run resumed on the CPU with 0.4
+#   (docs/shear_and_oedometer.md) says what the same physics gives to 6 %, and a guard changes no
+#   step it lets through, so the two should agree as far as the devices' round-off lets them;
+#   with TESTS_T=420 for the whole CUDA suite in one run beside it. Then COHORT_N=20
+#   COHORT_PRESET=quick ... bench (a cohort that steps longer between records: #15's 10x), and
+#   AGREE_CKPT=1 again after any kernel change (compare with .gpu/agree/cpu-shear-ref.npz).
 # Costs measured on an H100
 # (RESULTS.md): shear reference 24 min (1430 s under 2bde70f's law; ~15 min under the first law),
 # oedometer ~4 min, Brazilian at 1 mm/s ~14 min (both the first law's), each alone; 30 device minutes hold the shear reference with a

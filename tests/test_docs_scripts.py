@@ -62,3 +62,19 @@ def test_the_finest_size_needs_two_realisations():
     rows = [r for r in rows if r["subgrain_size"] != "3e-06"] + [rows[-1]]
     with pytest.raises(ValueError, match="two realisations"):
         mod.check(rows)
+
+
+def test_the_oedometer_table_reads_the_last_loading_of_a_collapsed_packing():
+    """A packing loaded, collapsed (the strain restarts at zero) and loaded again: the table reads
+    the second loading only, by interpolation, and leaves out strains it did not reach."""
+    mod = load("plot_oedometer_references")
+    first = np.linspace(0.0, 0.004, 5)
+    second = np.linspace(0.0, 0.05, 51)
+    e = np.concatenate([first, second])
+    stress = np.concatenate([9e9 * first, 1e9 * second])  # the first loading ten times stiffer
+    damage = np.concatenate([np.zeros(5), 0.02 * second])
+    rows = mod.table({"vertical_strain": e, "vertical_stress": stress, "damage": damage})
+    assert [r[0] for r in rows] == list(mod.STRAINS)
+    assert rows[1][1] == pytest.approx(2e7) and rows[1][2] == pytest.approx(4e-4)
+    assert rows[4][1] == pytest.approx(5e7)
+    assert rows[5] == (0.06, None, None)
