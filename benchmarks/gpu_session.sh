@@ -1,19 +1,19 @@
 #!/usr/bin/env bash
 # The GPU work of a session, in the few calls of the device tool (see ../shared/gpu/README.md).
 # The machine is given back 30 s after a call, so the calls follow each other at once:
-#   calls 1-20 (carry .gpu/aN, N = 1, 0, 2..19): mkdir -p /tmp/wparts && cp -r .gpu/aN/* /tmp/wparts/
-#   call 21 (carry .gpu/b):  GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh MODE
-# Warp's GPU build, ~79 MiB, goes over in twenty parts since 2026-12-22 15:40 (sixteen that day
-# before, five a lease before that: eight): ../shared/gpu/stage-warp writes two; joined into one
-# file and re-split with `split -n 20 -d -a 2 FILE part_` (split cannot size a pipe) into
-# part_00..18 in a1..a19 and part_19 in b; the wheels (shapely) go in a0/w, a call of their own.
+#   calls 1-24 (carry .gpu/aN, N = 1, 0, 2..23): mkdir -p /tmp/wparts && cp -r .gpu/aN/* /tmp/wparts/
+#   call 25 (carry .gpu/b):  GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh MODE
+# Warp's GPU build, ~79 MiB, goes over in 24 parts since 2026-12-22 16:10 (sixteen, then twenty
+# that day before, five a lease before that: eight): ../shared/gpu/stage-warp writes two; joined into one
+# file and re-split with `split -n 24 -d -a 2 FILE part_` (split cannot size a pipe) into
+# part_00..22 in a1..a23 and part_23 in b; the wheels (shapely) go in a0/w, a call of their own.
 # Every call's carry plus the tree must stay within 64 MiB, and the tree holds the reference
-# runs' files: 58.3 MB since the Brazilian and oedometer results of 2026-12-22 (the shear
+# runs' files: 58.9 MB since the Brazilian and oedometer results of 2026-12-22 (the shear
 # reference's docs/results/shear-reference-h100 is 27.5 MB with its run file and final
 # checkpoint). With twelve parts (6.9 MB each) a call of 56.5 + 6.9 MB went, one of 56.5 + 10.4
-# MB (eight parts) was refused, so keep tree + part under ~63 MB: a part is 4.1 MB now.
+# MB (eight parts) was refused, so keep tree + part under ~63 MB: a part is 3.5 MB now.
 #   (`bash benchmarks/gpu_session.sh carry`, here, says whether each call's carry fits first)
-#   call 22..:              GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh poll 560
+#   call 26..:              GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh poll 560
 # or, for the reference runs alone: REFS="shear oedometer" REF_WALL=540 ... gpu_session.sh refs
 # (SCENE:TAG runs a second case of a scene into TAG-reference; SET_TAG="--set key=value ..." adds
 # settings to that run),
