@@ -233,7 +233,10 @@ class Simulator:
                 f"({m.overlap_limit:.3g} m, ContactOptions.overlap_fraction = {m.options.overlap_fraction:g} of the median subgrain size) at step {int(st[StatusEntry.BAD_STEP])}: "
                 f"the next steps could tunnel through. "
                 f"Likely causes: a loading velocity too fast for the contact stiffness, dt = {dt:.3e} s too "
-                f"large, or an initial overlap")
+                f"large, or an initial overlap; or a slow, loaded contact that its law resists as it should "
+                f"(a force chain: its overlap grows by little a step), which a larger guard lets through "
+                f"unchanged: `gouge-warp resume RUN_DIR --set overlap_fraction=0.4` (at most 0.5) goes on "
+                f"from the last checkpoint")
         if flags & Status.SLOT_OVERFLOW:
             raise BufferOverflowError(
                 f"contact slots per node overflowed: a node touched {int(st[StatusEntry.NEEDED_SLOTS])} partner bodies, "

@@ -723,3 +723,12 @@ def test_cohort_seeds_are_checked(text, message):
 
     with pytest.raises(ValueError, match=message):
         parse_seeds(text)
+
+
+def test_the_overlap_guard_names_the_resume_that_carries_a_run_past_it(tmp_path):
+    """A run stopped on the guard is told how to go on: the message names the resume with a
+    larger guard (a force chain resisted by its law is one of the causes it lists)."""
+    from gouge_warp.errors import InstabilityError
+
+    with pytest.raises(InstabilityError, match=r"overlap exceeded the limit.*resume RUN_DIR --set overlap_fraction="):
+        run_scene(_micro_oedometer(k_n=1e11, k_t=1e11, k_bond=1e11), tmp_path / "soft", progress=False)
