@@ -79,8 +79,7 @@ class Runner:
             self._geometry_note = (f"the polygons of {n} of {len(builder.bodies)} bodies taken from the run file's "
                                    f"model tables (the checkpoint predates stored polygons)")
         scene.law = ContactLaw(**c.law_dict())
-        guard = scene.overlap_fraction if c["overlap_fraction"] is None else c["overlap_fraction"]
-        opts = ContactOptions(node_spacing=c["node_spacing"], skin=c["skin"], overlap_fraction=guard,
+        opts = ContactOptions(node_spacing=c["node_spacing"], skin=c["skin"], overlap_fraction=self._guard(),
                               cell_capacity=cell_capacity)
         scene.model = builder.finalize(scene.law, device=scene.device, precision=c["precision"], options=opts)
         overlaps = check_initial_overlaps(scene.model)
@@ -184,15 +183,15 @@ class Runner:
         return ckpt, extra
 
     # -- pieces -------------------------------------------------------------------------------------
-    def _guard(self) -> float:
-        """The overlap guard this scene runs with (its config's, else the scene class's default)."""
-        c = self.scene.config
-        return float(self.scene.overlap_fraction if c["overlap_fraction"] is None else c["overlap_fraction"])
+    def _guard(self, configured: dict | None = None) -> float:
+        """The overlap guard of a configuration (this scene's, unless given): its overlap_fraction,
+        else the scene class's default."""
+        value = (self.scene.config if configured is None else configured).get("overlap_fraction")
+        return float(self.scene.overlap_fraction if value is None else value)
 
     def _saved_guard(self, out: str | Path) -> float:
         """The overlap guard the run in ``out`` ran with so far (its config.json's)."""
-        saved = json.loads((Path(out) / "config.json").read_text()).get("overlap_fraction")
-        return float(self.scene.overlap_fraction if saved is None else saved)
+        return self._guard(json.loads((Path(out) / "config.json").read_text()))
 
     def _check_writers(self) -> None:
         """Fail before anything is built when a product's writer is missing (not after hours)."""

@@ -5,6 +5,7 @@ type, regex the message must match); the CLI cases check the exit status 2, the
 ``gouge-warp: error:`` line and that no run folder was left behind.
 """
 
+import argparse
 import math
 import re
 
@@ -394,7 +395,7 @@ def test_resume_help_names_every_parameter_resume_may_change_and_refuses_the_res
     a physics parameter (the contact stiffness) is refused by name."""
     from gouge_warp.scenarios.runner import RESUME_OVERRIDES, resume_run
 
-    sub = next(a for a in cli.build_parser()._actions if isinstance(a, __import__("argparse")._SubParsersAction))
+    sub = next(a for a in cli.build_parser()._actions if isinstance(a, argparse._SubParsersAction))
     text = sub.choices["resume"].format_help()
     assert all(name in text for name in RESUME_OVERRIDES), text
     run = tmp_path / "run"
