@@ -147,16 +147,22 @@ def restored_run(run_dir: str, device: str = "cpu"):
     return s.model, s.sim, s.state, s.control
 
 
-def stage_commands(model, sim, state, control) -> dict:
+def stage_commands(model, sim, state, control, law_bound: bool = False) -> dict:
     """Each stage's recorded launches of one step, by stage name (replayed by the stage
     benchmarks). The kernels of the batched worlds read dt from the Simulator's device array;
-    older trees (compared through PYTHONPATH) take the float."""
+    older trees (compared through PYTHONPATH) take the float. ``law_bound`` adds "law without
+    atomics", the law with its force scatter compiled out: the most a per-body gather could
+    save (#14), since a gather must still read and add what the atomics add."""
     from gouge_warp.kernels import broadphase, contact_law, integrate, narrowphase
 
     dt = sim._dt_array(sim.dt) if hasattr(sim, "_dt_array") else sim.dt
-    return {"broadphase": broadphase.launch(model, state, True), "narrowphase": narrowphase.launch(model, state, True),
-            "law": contact_law.launch(model, state, dt, True),
-            "integrate": integrate.launch(model, state, control, dt, True)}
+    stages = {"broadphase": broadphase.launch(model, state, True),
+              "narrowphase": narrowphase.launch(model, state, True),
+              "law": contact_law.launch(model, state, dt, True),
+              "integrate": integrate.launch(model, state, control, dt, True)}
+    if law_bound:
+        stages["law without atomics"] = contact_law.launch(model, state, dt, True, scatter=False)
+    return stages
 
 
 def bonded_packing(builder_cls, n: int, r: float, grain_size: int = 40, seed: int = 0,

@@ -379,6 +379,42 @@ case "${1:-}" in
     fi
     wait_until "${MAIN_END:-560}"
     progress; pack; pack_checkpoints ;;
+  lever)
+    # #14's gather lever, bounded before it is built: each case's stages with the law's force
+    # atomics compiled out beside the law itself (stage_times.py --law-bound), on the idle card;
+    # then CUDA's run-to-run determinism: the same scene run twice at once (the atomics' order is
+    # the only thing that differs), their series compared record by record
+    if ! PYTHONPATH=/tmp/gpusite python3 -c "import warp" 2>/dev/null; then
+      setup > "$LOGS/setup.log" 2>&1 || { cat "$LOGS/setup.log"; exit 1; }
+    fi
+    install_tree && env_on
+    nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$LOGS/gpu.txt" 2>&1
+    timeout ${LEVER_T:-150} python3 benchmarks/stage_times.py --device $DEV --run docs/results/shear-reference-h100 \
+      --steps 200 --repeats 200 --law-bound > "$LOGS/lever_gouge.log" 2>&1
+    echo "gouge rc=$? at $(elapsed) s"; grep "N=" "$LOGS/lever_gouge.log"
+    timeout ${LEVER_T:-150} python3 benchmarks/stage_times.py --device $DEV --scene brazilian --steps 2000 \
+      --repeats 500 --law-bound > "$LOGS/lever_disc.log" 2>&1
+    echo "quick disc rc=$? at $(elapsed) s"; grep "N=" "$LOGS/lever_disc.log"
+    timeout ${LEVER_T:-150} python3 benchmarks/stage_times.py --device $DEV --scene bonded --n ${LEVER_N:-1000000} \
+      --steps 3000 --repeats 20 --law-bound > "$LOGS/lever_bonded.log" 2>&1
+    echo "bonded rc=$? at $(elapsed) s"; grep "N=" "$LOGS/lever_bonded.log"
+    for sc in ${TWICE:-brazilian:tiny oedometer:small}; do
+      name=${sc%%:*}; preset=${sc#*:}
+      for copy in a b; do
+        timeout ${TWICE_T:-200} python3 -m gouge_warp run $name --preset $preset --device $DEV --set vtk=false \
+          --out "$RUNS/twice-$name-$copy" --quiet > "$LOGS/twice-$name-$copy.log" 2>&1 &
+      done
+      wait
+      python3 - "$RUNS/twice-$name-a/series.csv" "$RUNS/twice-$name-b/series.csv" <<'PY'
+import sys
+a, b = (open(p).read().splitlines() for p in sys.argv[1:3])
+n = min(len(a), len(b))
+first = next((k for k in range(n) if a[k] != b[k]), None)
+print(f"{sys.argv[1]}: {len(a)} and {len(b)} lines;",
+      "identical" if first is None and len(a) == len(b) else f"first differing line {first}: {a[first] if first is not None else ''} | {b[first] if first is not None else ''}")
+PY
+    done
+    pack ;;
   carry)
     # here, before a lease: the tree's tracked and untracked-not-ignored bytes plus each carried
     # part, against the ~63e6 bytes known to go (66.8e6 was refused on 2026-12-22, 63.4e6 went)

@@ -61,7 +61,7 @@ def law_struct(precision: str):
 
 
 @functools.cache
-def build(precision: str, bonded: bool, batched: bool = False, slots: int = 4):
+def build(precision: str, bonded: bool, batched: bool = False, slots: int = 4, scatter: bool = True):
     """The law kernel of one variant; ``slots`` (contact slots per node) is compiled in, so the
     loops over a node's slots unroll (see narrowphase.build)."""
     SLOTS = int(slots)
@@ -428,21 +428,24 @@ def build(precision: str, bonded: bool, batched: bool = False, slots: int = 4):
             history_lc[slot] = lc
             history_gap[slot] = gap
             history_wedge[slot] = wedge
-            if active != 0:
-                scatter_pair_force(body_f, a, b, (fn + fw_pn) * n - (ft - fw_pt) * tang, arm_ca, arm_b)
-                if fw_qn != zero or fw_qt != zero:  # (most wedges end before Q's side of B)
-                    # at Q itself on A, and at the same point on B (its arm from P's projection)
-                    arm_q = frames_offset[node_q]
-                    scatter_pair_force(body_f, a, b, fw_qn * n + fw_qt * tang, arm_q,
-                                       cand_arm_b[slot] + gap * n + arm_q - arm_a)
+            if wp.static(scatter):
+                if active != 0:
+                    scatter_pair_force(body_f, a, b, (fn + fw_pn) * n - (ft - fw_pt) * tang, arm_ca, arm_b)
+                    if fw_qn != zero or fw_qt != zero:  # (most wedges end before Q's side of B)
+                        # at Q itself on A, and at the same point on B (its arm from P's projection)
+                        arm_q = frames_offset[node_q]
+                        scatter_pair_force(body_f, a, b, fw_qn * n + fw_qt * tang, arm_q,
+                                           cand_arm_b[slot] + gap * n + arm_q - arm_a)
 
     return contact_law
 
 
-def launch(model, state, dt, record: bool = False) -> list:
+def launch(model, state, dt, record: bool = False, scatter: bool = True) -> list:
     """Evaluate the law on every node's candidates and add the pair forces (one launch); dt:
-    the time step of each world, s (a device array)."""
-    kern = build(model.precision, model.bonded, model.n_worlds > 1, model.slots)
+    the time step of each world, s (a device array). ``scatter=False`` compiles the force
+    pair's atomics out, for benchmarks/stage_times.py's bound on what removing them could save
+    (#14's per-body gather lever): its forces are wrong, never step a run with it."""
+    kern = build(model.precision, model.bonded, model.n_worlds > 1, model.slots, scatter)
     c = state.contacts
     inputs = [model.data.contour, model.data.bodies, state.bonds_data(), model.data.laws, dt,
               state.body_data(), state.frames_data(), c.candidates_data(), c.slots_data(), state.log_data(),

@@ -254,3 +254,32 @@ def test_the_stage_benchmark_times_a_batch_whose_worlds_all_step(device):
     before = state.step_index.numpy().copy()
     sim.run(state, control, 7)
     assert (state.step_index.numpy() - before).tolist() == [7, 7]
+
+
+def test_the_law_bound_only_leaves_out_the_force_scatter(device):
+    """stage_times.py --law-bound times the law with its atomics compiled out: that variant must
+    do all of the law's other work (the same contact history, to the bit) and add no force, or
+    the difference of the two times would not be what the atomics cost."""
+    import importlib.util
+    from pathlib import Path
+
+    from gouge_warp.kernels import contact_law
+
+    path = Path(__file__).resolve().parent.parent / "benchmarks" / "common.py"
+    spec = importlib.util.spec_from_file_location("bench_common", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    model, sim, state, control = mod.stage_scene("bonded", 60, device=device)
+    sim.run(state, control, 30)  # loaded: every bond and grain contact carries force
+    slots = state.contacts.slots_data()
+    dt = sim._dt_array(sim.dt)
+    outcomes = []
+    for scatter in (True, False):
+        state.body_f.zero_()
+        for cmd in contact_law.launch(model, state, dt, True, scatter=scatter):
+            cmd.launch()
+        outcomes.append((state.body_f.numpy().copy(), slots.fn.numpy().copy(), slots.ft.numpy().copy()))
+    (f_on, fn_on, ft_on), (f_off, fn_off, ft_off) = outcomes
+    assert np.abs(f_on).max() > 0.0
+    assert not f_off.any()
+    assert np.array_equal(fn_on, fn_off) and np.array_equal(ft_on, ft_off)
