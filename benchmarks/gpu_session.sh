@@ -124,7 +124,10 @@ pack() {  # every run folder without its checkpoints, one archive each, and one 
   for r in "$RUNS"/*/; do
     [ -d "$r" ] || continue  # (no run folder: the glob itself)
     name=$(basename "$r")
-    tar -czf "$OUT/$name.tgz" -C "$RUNS" --exclude=checkpoints "$name" 2>/dev/null
+    # PACK_EXCLUDE="run.h5 damage_map_*": more left out (an ensemble's members' run files would
+    # pass the 16 MiB that one returned file may hold)
+    ex=(--exclude=checkpoints); for e in ${PACK_EXCLUDE:-}; do ex+=("--exclude=$e"); done
+    tar -czf "$OUT/$name.tgz" -C "$RUNS" "${ex[@]}" "$name" 2>/dev/null
   done
   for f in throughput restart_tolerance speed_vs_error cohort device_agreement; do
     cp "benchmarks/results/$f.json" "$LOGS/" 2>/dev/null
