@@ -61,7 +61,9 @@ def plot_oedometer_study(study: dict, rows: list[dict], out: Path, case_dirs: di
     from gouge_warp.scenarios.oedometer import strain_from_height, values_at_strains
 
     spec = study.get("plot", {})
-    x = spec.get("x", next(n for n in study["vary"] if n != "seed"))
+    # (an ensemble varies the seed alone, `run oedometer --seeds 0..7`: its members against
+    # their seed; that cohort's last step stopped on StopIteration here, its members finished)
+    x = spec.get("x", next((n for n in study["vary"] if n != "seed"), "seed"))
     strains = [float(e) for e in spec.get("strains", [0.02, 0.04, 0.06])]
     xs = np.array([float(r[x]) for r in rows])
     order = np.argsort(xs)

@@ -137,3 +137,28 @@ def test_the_summary_table_keeps_every_column_or_refuses(tmp_path):
     with pytest.raises(ValueError, match="not in the table: \\['value'\\]"):
         write_table_csv(tmp_path / "t.csv", rows, ["case", "seed"])
     assert (tmp_path / "t.csv").read_text().splitlines()[1] == "a,0,1.5"  # the old table stays
+
+
+def test_an_oedometer_ensemble_of_seeds_alone_gets_its_figures(tmp_path):
+    """`run oedometer --seeds 0..7` varies the seed alone: its figures must put the members
+    against their seed (the H100's eight-member reference ensemble of 2026-12-25 finished every
+    member and then stopped on a StopIteration here, looking for a varied value besides the seed)."""
+    from gouge_warp.scenarios.study_plots import plot_oedometer_study
+
+    rows = []
+    for seed, h0 in ((0, 80e-6), (1, 75e-6)):
+        case = f"case_00{seed}_seed={seed}"
+        (tmp_path / case).mkdir()
+        h = np.linspace(h0, 0.9 * h0, 501)  # strain steps of 2e-4
+        stress = 1e9 * (h0 - h) / h0  # 1 GPa times the strain
+        lines = ["wall_height,vertical_stress,damage"] + [f"{a:.17g},{b:.17g},0.0" for a, b in zip(h, stress)]
+        (tmp_path / case / "series.csv").write_text("\n".join(lines) + "\n")
+        rows.append({"case": case, "seed": seed, "zero_load_height_m": h0})
+    study = {"scene": "oedometer", "vary": {"seed": [0, 1]}}
+    plot_oedometer_study(study, rows, tmp_path)
+    table = (tmp_path / "study_strains.csv").read_text().splitlines()
+    assert table[0].split(",")[:3] == ["case", "seed", "stress_at_0.02_pa"]
+    # each member's stress at 2 % strain, read from its own zero-load height (the other's would
+    # put the 75 um member 6 % off; the first record at or past 2 % may be one step of 2e-4 past it)
+    assert [float(line.split(",")[2]) for line in table[1:]] == pytest.approx([2e7, 2e7], rel=0.02)
+    assert (tmp_path / "study_curves.png").stat().st_size > 0
