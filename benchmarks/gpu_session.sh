@@ -418,6 +418,23 @@ print(f"{sys.argv[1]}: {len(a)} and {len(b)} lines;",
 PY
     done
     pack ;;
+  samples)
+    # Does the GPU machine regenerate this machine's samples, and does a run from the file get
+    # the file's bodies there? (first a call with carry .gpu/s: mkdir -p /tmp/samples && cp
+    # .gpu/s/*.npz /tmp/samples/; the .npz are this machine's `gouge-warp sample ...` output)
+    if ! PYTHONPATH=/tmp/gpusite python3 -c "import warp" 2>/dev/null; then
+      setup > "$LOGS/setup.log" 2>&1 || { cat "$LOGS/setup.log"; exit 1; }
+    fi
+    install_tree && env_on
+    for f in /tmp/samples/*.npz; do
+      echo "== $(basename "$f")"
+      timeout ${SAMPLE_T:-150} python3 benchmarks/sample_agreement.py "$f" --device $DEV \
+        --json "$LOGS/$(basename "$f" .npz)_agreement.json" 2>&1 | grep -v "^Module\|^Warp\|^   "
+    done
+    GOUGE_WARP_TEST_DEVICES=$DEV timeout ${TESTS_T} python3 -m pytest -q -p no:cacheprovider -k "cuda and law_bound" \
+      tests/test_batch.py > "$LOGS/tests_law_bound.log" 2>&1
+    echo "law-bound test rc=$? at $(elapsed) s"; tail -n 2 "$LOGS/tests_law_bound.log"
+    pack ;;
   carry)
     # here, before a lease: the tree's tracked and untracked-not-ignored bytes plus each carried
     # part, against the ~63e6 bytes known to go (66.8e6 was refused on 2026-12-22, 63.4e6 went)

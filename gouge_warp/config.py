@@ -102,6 +102,9 @@ def common_params() -> list[Param]:
         Param("gap_ini", 4e-10, "m", 0, None, "initial gap below which subgrains are bonded", low_open=False),
         Param("density", 2700.0, "kg/m^3", 0, None, "grain density"),
         Param("seed", 0, "-", 0, 2**31 - 1, "random seed of the sample", kind=int, low_open=False),
+        Param("sample_file", "", kind=str, doc="a sample.npz to build the run from instead of generating the "
+              "sample from the seed (one from `gouge-warp sample`, or a run folder's own): the same bodies to the "
+              "last bit on every machine; its geometry parameters must be this run's (empty: generate)"),
         Param("dt_safety", 0.7, "-", 0, 1.0, "time step as a fraction of the critical estimate"),
         Param("device", "auto", kind=str, doc="cpu | cuda | cuda:N | auto"),
         Param("precision", "float64", kind=str, choices=("float64", "float32"), doc="state precision"),

@@ -22,10 +22,12 @@ from gouge_warp import __version__
 from gouge_warp.device import device_description
 from gouge_warp.io.plots import then
 from gouge_warp.jsonable import json_text
+from gouge_warp.io.atomic import atomic_write_bytes
 from gouge_warp.provenance import code_commit
 
 from .interrupt import StopOnSignal, StopRequest
 from .run_folder import RunFolder, refuse_if_busy
+from .sample_file import load_sample_for, sample_bytes, sample_digest
 
 
 def steps_per_record(travel: float, speed: float, dt: float) -> int:
@@ -47,6 +49,8 @@ class Runner:
         self._t_start = time.perf_counter()
         self._geometry_note = None  # where a resume's polygons came from, for run.log (build sets it)
         self._guard_note = None  # a resume's change of the overlap guard, for run.log (restore_from sets it)
+        self._sample_note = None  # where the sample came from when sample_file names one (build sets it)
+        self._sample_digest = None  # SHA-256 of the sample's bodies and bonds, for config.json
         self.stop_request = StopRequest()  # set by Ctrl-C or SIGTERM inside _loop (scenarios/interrupt.py)
 
     # -- build ------------------------------------------------------------------------------------
@@ -64,7 +68,8 @@ class Runner:
         from gouge_warp.simulator import Simulator
 
         scene, c = self.scene, self.scene.config
-        scene.sample = scene.make_sample()
+        scene.sample = self._make_sample(resuming=geometry is not None)
+        self._sample_digest = sample_digest(scene.sample) if scene.sample is not None else None
         builder = scene.make_builder()
         scene.build(builder, scene.sample)
         if geometry is not None and "input_vertices" in geometry:
@@ -93,6 +98,22 @@ class Runner:
         scene.steps = 0
         scene.start()
         scene.steps_per_record = steps_per_record(*scene.record_travel(), scene.sim.dt)
+
+    def _make_sample(self, resuming: bool):
+        """The scene's sample: from ``sample_file`` when the configuration names one (checked
+        against the scene's geometry parameters, scenarios/sample_file.py), else generated from
+        the seed. A resumed run whose sample file is gone regenerates it, with a note: the
+        checkpoint's polygons replace the regenerated ones anyway."""
+        scene = self.scene
+        path = scene.config["sample_file"]
+        if not path:
+            return scene.make_sample()
+        if resuming and not Path(path).expanduser().is_file():
+            self._sample_note = (f"sample_file {path!r} is not here; the sample is regenerated from the seed "
+                                 f"and the checkpoint's polygons replace it")
+            return scene.make_sample()
+        self._sample_note = f"built from sample_file {path!r}"
+        return load_sample_for(scene, path)
 
     # -- run and resume -----------------------------------------------------------------------------
     def run(self, out: str | Path) -> dict:
@@ -130,6 +151,8 @@ class Runner:
                        device_description(scene.device))
         if self._geometry_note:
             scene.log.info(self._geometry_note)
+        if self._sample_note:
+            scene.log.info(self._sample_note)
         if self._guard_note:
             # config.json keeps the guard the run goes on with, so that a later resume keeps it
             # too (run.log says at which step it changed)
@@ -213,6 +236,7 @@ class Runner:
         return dict(scene.config) | dict(
             scene=scene.name, code_version=__version__, code_commit=code_commit(), device_resolved=scene.device,
             device_description=device_description(scene.device), warp_version=wp.__version__,
+            sample_digest=self._sample_digest,
             python=platform.python_version(), host=platform.node(), libraries=_library_versions(),
             units={p.name: p.unit for p in scene.params()},
         )
@@ -227,7 +251,13 @@ class Runner:
         rows = None
         if resume is None:
             folder.write_config(self.resolved_config())
+            if scene.sample is not None:
+                # (every run keeps the sample it started from: `--set sample_file=` this file
+                # starts another machine's run from the same bodies, to the last bit)
+                atomic_write_bytes(folder.path / "sample.npz", sample_bytes(scene.sample))
             scene.log.info("scene %s: %s", scene.name, json.dumps(scene.model.summary(), default=str))
+            if self._sample_note:
+                scene.log.info(self._sample_note)
             folder.write_series_units(scene.series_units())
         else:
             rows = int(resume["extra"]["series_rows"])

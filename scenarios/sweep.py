@@ -88,7 +88,9 @@ RUN_CONTROL = ("device", "max_wall_time_s", "max_steps", "checkpoint_every_s", "
 
 def case_key(config: dict) -> str:
     """SHA-256 of a case's resolved configuration without its run-control settings."""
-    physics = {k: v for k, v in sorted(config.items()) if k not in RUN_CONTROL}
+    # (sample_file joined the configuration on 2026-12-25: left out while empty, so that a sweep
+    # begun before it keeps its keys and resumes)
+    physics = {k: v for k, v in sorted(config.items()) if k not in RUN_CONTROL and not (k == "sample_file" and not v)}
     return hashlib.sha256(json.dumps(physics, sort_keys=True, default=str).encode()).hexdigest()
 
 
