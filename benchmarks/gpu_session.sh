@@ -429,7 +429,8 @@ PY
     for f in /tmp/samples/*.npz; do
       echo "== $(basename "$f")"
       timeout ${SAMPLE_T:-150} python3 benchmarks/sample_agreement.py "$f" --device $DEV \
-        --json "$LOGS/$(basename "$f" .npz)_agreement.json" 2>&1 | grep -v "^Module\|^Warp\|^   "
+        --json "$LOGS/$(basename "$f" .npz)_agreement.json" --save-regenerated "$LOGS/$(basename "$f" .npz)_there.npz" \
+        2>&1 | grep -v "^Module\|^Warp\|^   "
     done
     GOUGE_WARP_TEST_DEVICES=$DEV timeout ${TESTS_T} python3 -m pytest -q -p no:cacheprovider -k "cuda and law_bound" \
       tests/test_batch.py > "$LOGS/tests_law_bound.log" 2>&1

@@ -3,7 +3,8 @@
     python benchmarks/sample_agreement.py RUN_DIR/sample.npz [--json OUT.json]
 
 Regenerates the sample from the file's own scene and geometry parameters on this machine and
-prints how far its subgrains lie from the file's (the largest vertex distance, m) and both
+prints how far its subgrains lie from the file's (the largest vertex distance, m; across the
+seam of a periodic sample, the minimum image) and both
 digests (scenarios/sample_file.py: SHA-256 of polygons, grains and bonds). Then builds the same
 scene with ``sample_file`` = the file and prints that digest, which must be the file's: a run
 started from the file has the file's bodies whatever this machine generates
@@ -25,6 +26,7 @@ def main() -> int:
     ap.add_argument("sample")
     ap.add_argument("--json", default=None, help="also write the figures to this file")
     ap.add_argument("--device", default="cpu", help="where the scene is built (a GPU-only Warp needs cuda)")
+    ap.add_argument("--save-regenerated", default=None, help="also write this machine's sample to this .npz")
     args = ap.parse_args()
     from gouge_warp.geometry.sample import load_sample_npz
     from gouge_warp.scenarios import scene_class
@@ -36,8 +38,19 @@ def main() -> int:
     params = {k: v for k, v in saved.info["parameters"].items() if k in {p.name for p in cls.params()}}
     regenerated = cls(cls.configure(None, None, params | {"device": args.device, "vtk": False})).make_sample()
     same_shape = [len(a) for a in saved.polygons] == [len(b) for b in regenerated.polygons]
-    distance = (max(float(np.abs(a - b).max()) for a, b in zip(saved.polygons, regenerated.polygons))
-                if same_shape else None)
+    period = (saved.domain["x1"] - saved.domain["x0"]) if saved.domain.get("periodic_x") else None
+
+    def apart(a, b):
+        d = a - b
+        if period:  # (across the seam: a subgrain wrapped to the other side is the same subgrain)
+            d[:, 0] -= period * np.round(d[:, 0] / period)
+        return float(np.abs(d).max())
+
+    distance = max(apart(a, b) for a, b in zip(saved.polygons, regenerated.polygons)) if same_shape else None
+    if args.save_regenerated:
+        from gouge_warp.geometry.sample import save_sample_npz
+
+        save_sample_npz(regenerated, args.save_regenerated)
     scene = cls(cls.configure(None, None, params | {"device": args.device, "vtk": False,
                                                             "sample_file": args.sample}))
     Runner(scene, progress=False).build()

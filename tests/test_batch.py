@@ -256,7 +256,7 @@ def test_the_stage_benchmark_times_a_batch_whose_worlds_all_step(device):
     assert (state.step_index.numpy() - before).tolist() == [7, 7]
 
 
-def test_the_law_bound_only_leaves_out_the_force_scatter(device):
+def test_the_law_bound_only_leaves_out_the_force_scatter(device, monkeypatch):
     """stage_times.py --law-bound times the law with its atomics compiled out: that variant must
     do all of the law's other work (the same contact history, to the bit) and add no force, or
     the difference of the two times would not be what the atomics cost."""
@@ -266,6 +266,9 @@ def test_the_law_bound_only_leaves_out_the_force_scatter(device):
     from gouge_warp.kernels import contact_law
 
     path = Path(__file__).resolve().parent.parent / "benchmarks" / "common.py"
+    # (common.py imports its sibling throughput.py: the benchmarks folder must be on the path,
+    # which another test's import of stage_times.py had done for this one until run alone)
+    monkeypatch.syspath_prepend(str(path.parent))
     spec = importlib.util.spec_from_file_location("bench_common", path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
