@@ -31,14 +31,20 @@
 #   in 891 s; the oedometer stopped on the overlap guard at 4.2 %); stop; TP_PLAIN=0 STAGES=1
 #   AGREE_CKPT=1 COHORT_N=20 ... bench; TP_COND=1 TP_GRAPH=64 ... bench; FLOOR_N=1000000 ... bonded;
 #   then the CUDA tests by file (the whole suite ran over three calls: 109 passed, 2 skipped).
-# The next lease: the oedometer reference with the guard at 0.4 from the start,
-#   REFS="oedometer:oedguard04" SET_oedguard04="--set overlap_fraction=0.4" ... refs (~5 min): the
-#   default guard stops it at 4.2 % (this lease); the H100's run resumed on the CPU with 0.4
-#   (docs/shear_and_oedometer.md) says what the same physics gives to 6 %, and a guard changes no
-#   step it lets through, so the two should agree as far as the devices' round-off lets them;
-#   with TESTS_T=420 for the whole CUDA suite in one run beside it. Then COHORT_N=20
-#   COHORT_PRESET=quick ... bench (a cohort that steps longer between records: #15's 10x), and
-#   AGREE_CKPT=1 again after any kernel change (compare with .gpu/agree/cpu-shear-ref.npz).
+# The leases of 2026-12-25 (an H200, an H100, an H200; RESULTS.md): refs with the oedometer at guard 0.4
+#   and the whole CUDA suite (109 passed, 2 skipped in one run); bench with COHORT_PRESET=quick (2.70x);
+#   lever (the atomics' bound, CUDA run twice); refs with SET_oedens="--seeds 0..7 --batch 8 --workers 0
+#   ..." (the device machine has no dask: --workers 0) and PACK_EXCLUDE="run.h5 damage_map_*"; samples.
+# The next lease:
+#   1. carry .gpu/s (`gouge-warp sample oedometer|shear --seed 0` here, copied in as *_seed0.npz), then
+#      TESTS_T=60 ... samples: the law-bound CUDA case (its import bug fixed after it failed there) and the
+#      other machine's samples saved (*_there.npz in logs.tgz), the shear's distance as the minimum image;
+#   2. the whole CUDA suite at the new HEAD (TESTS_T=420 ... refs with REFS="" or beside a run);
+#   3. the oedometer's seed 0 four times at once from one sample file (REFS="oedometer:r1 oedometer:r2 ..."
+#      with each SET_rK="--set sample_file=/tmp/samples/oedometer_seed0.npz --set overlap_fraction=0.4"):
+#      the spread that CUDA's atomics alone give at 6 %, against the 8.0 MPa between samples (a sweep
+#      cannot do it: cases that differ only in run control have one key);
+#   4. the narrowphase lever (a thread per node-list entry), if built, with stage_times before and after.
 # Costs measured on an H100
 # (RESULTS.md): shear reference 24 min (1430 s under 2bde70f's law; ~15 min under the first law),
 # oedometer ~4 min, Brazilian at 1 mm/s ~14 min (both the first law's), each alone; 30 device minutes hold the shear reference with a
