@@ -370,6 +370,10 @@ def run_cohort(scene: str, seeds: list[int], out: Path, base: dict, preset: str 
     (cohort_curves.csv / .png). Returns the members' table (summary.csv)."""
     if "seed" in base:
         raise ValueError("give the cohort's seeds with --seeds, not --set seed=...")
+    if base.get("sample_file"):
+        # (a sample file holds one seed's sample: every other member would be refused for its seed)
+        raise ValueError("sample_file holds one sample, and a cohort makes one per seed: leave sample_file out of "
+                         "--seeds runs (or run the file's own seed alone)")
     study = dict(scene=scene, title=f"{scene}: cohort of {len(seeds)} realisations", base=dict(base),
                  vary={"seed": list(seeds)}, plot={"x": "seed"})
     table = run_study(study, out, device, quiet, preset, workers, scheduler, batch=batch)

@@ -128,3 +128,12 @@ def test_the_sample_agreement_benchmark_rebuilds_a_file_on_this_machine(tmp_path
     out = json.loads((tmp_path / "a.json").read_text())
     assert out["regenerated_max_distance_m"] == 0.0 and out["same_topology"]
     assert out["file_digest"] == out["regenerated_digest"] == out["built_from_file_digest"]
+
+
+def test_a_cohort_of_seeds_with_one_sample_file_is_refused_before_it_starts(tmp_path, saved):
+    from gouge_warp.scenarios.sweep import run_cohort
+
+    with pytest.raises(ValueError, match="sample_file holds one sample, and a cohort makes one per seed"):
+        run_cohort("brazilian", [0, 1], tmp_path / "cohort", {"sample_file": str(saved)}, preset="quick",
+                   device="cpu", quiet=True, workers=0)
+    assert not (tmp_path / "cohort").exists()
