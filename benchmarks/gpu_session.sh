@@ -1,12 +1,14 @@
 #!/usr/bin/env bash
 # The GPU work of a session, in the few calls of the device tool (see ../shared/gpu/README.md).
 # The machine is given back 30 s after a call, so the calls follow each other at once:
-#   calls 1-24 (carry .gpu/aN, N = 1, 0, 2..23): mkdir -p /tmp/wparts && cp -r .gpu/aN/* /tmp/wparts/
-#   call 25 (carry .gpu/b):  GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh MODE
-# Warp's GPU build, ~79 MiB, goes over in 24 parts since 2026-12-22 16:10 (sixteen, then twenty
-# that day before, five a lease before that: eight): ../shared/gpu/stage-warp writes two; joined into one
-# file and re-split with `split -n 24 -d -a 2 FILE part_` (split cannot size a pipe) into
-# part_00..22 in a1..a23 and part_23 in b; the wheels (shapely) go in a0/w, a call of their own.
+#   calls 1-40 (carry .gpu/aN, N = 1, 0, 2..39): mkdir -p /tmp/wparts && cp -r .gpu/aN/* /tmp/wparts/
+#   call 41 (carry .gpu/b):  GOUGE_WARP_COMMIT=<sha> bash benchmarks/gpu_session.sh MODE
+#   (never `git rev-parse` in a call: the device machine's .git is stale; type the sha from here)
+# Warp's GPU build, ~79 MiB, goes over in 40 parts (2.1 MB) since 2026-12-25, when the tree
+# reached 60.3 MB (24 parts of 3.5 MB from 2026-12-22 16:10; sixteen, twenty and eight before):
+# ../shared/gpu/stage-warp writes two; joined into one file and re-split with
+# `split -n 40 -d -a 2 FILE part_` (split cannot size a pipe) into part_00..38 in a1..a39 and
+# part_39 in b; the wheels (shapely) go in a0/w, a call of their own. A part call costs ~3 s.
 # Every call's carry plus the tree must stay within 64 MiB, and the tree holds the reference
 # runs' files: 58.9 MB since the Brazilian and oedometer results of 2026-12-22 (the shear
 # reference's docs/results/shear-reference-h100 is 27.5 MB with its run file and final
