@@ -27,7 +27,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from scenes import kinetic_energy, make  # noqa: E402
 from test_stability import A, _into_tooth_root, _tooth_wall  # noqa: E402
 
-from gouge_warp.model import ModelBuilder  # noqa: E402
+from gouge_warp.model import ContactOptions, ModelBuilder  # noqa: E402
+
+OPTIONS = ContactOptions()  # --corner-wedge: ContactOptions(corner_wedge=True), the prototype
 
 
 def landing(offset: float, tilt: float, dt_safety: float, duration_steps_at_07: int = 1600) -> tuple[float, float]:
@@ -36,7 +38,7 @@ def landing(offset: float, tilt: float, dt_safety: float, duration_steps_at_07: 
     b = ModelBuilder()
     b.add_body(_into_tooth_root(offset * A, tilt), velocity=(0.0, -100.0), name="projectile")
     b.add_wall(target, name="target")
-    model, sim, state, control = make(b, "cpu", dt_safety=dt_safety, gamma=0.0, mu_p=0.0)
+    model, sim, state, control = make(b, "cpu", dt_safety=dt_safety, gamma=0.0, mu_p=0.0, options=OPTIONS)
     e0 = kinetic_energy(model, state)
     wall, slots = shapely.Polygon(target), model.slots
     deepest = 0.0
@@ -57,7 +59,11 @@ def main() -> int:
                     help="the corner's offset from the root, in units of A")
     ap.add_argument("--tilts", type=float, nargs="+", default=[0.0, -0.05, -0.3], help="rad")
     ap.add_argument("--dt-safety", type=float, nargs="+", default=[0.7, 0.2, 0.05])
+    ap.add_argument("--corner-wedge", action="store_true",
+                    help="the prototype wedge against both sides of a convex corner (ContactOptions.corner_wedge)")
     args = ap.parse_args()
+    global OPTIONS
+    OPTIONS = ContactOptions(corner_wedge=args.corner_wedge)
     print("| offset (A), tilt (rad) | " + " | ".join(f"KE/E0 - 1 at dt_safety {d:g} (deepest uncontacted, m)"
                                                       for d in args.dt_safety) + " |")
     print("| --- |" + " --- |" * len(args.dt_safety))

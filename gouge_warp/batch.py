@@ -86,7 +86,7 @@ def batch_models(models) -> "Model":
         raise ValueError("a batch needs at least one model")
     first = models[0]
     for k, m in enumerate(models):
-        for attr in ("device", "precision", "periodic", "slots"):
+        for attr in ("device", "precision", "periodic", "slots", "corner_wedge"):
             if getattr(m, attr) != getattr(first, attr):
                 raise ValueError(f"world {k} has {attr} = {getattr(m, attr)!r}, world 0 has {getattr(first, attr)!r}: "
                                  f"the worlds of a batch must share it")
@@ -98,6 +98,7 @@ def batch_models(models) -> "Model":
     b.n_worlds = len(models)
     b.device, b.precision, b.types = first.device, first.precision, first.types
     b.periodic, b.slots, b.options, b.law = first.periodic, first.slots, first.options, first.law
+    b.corner_wedge = first.corner_wedge
     b.period, b.period_x0, b.gravity = first.period, first.period_x0, first.gravity
     b.starts = SimpleNamespace(
         body=_starts(models, lambda m: m.n_bodies), node=_starts(models, lambda m: m.n_nodes),

@@ -158,6 +158,10 @@ class ContactOptions:
         speed, never the result.
     overlap_fraction: an overlap deeper than this fraction of the median subgrain size stops the
         run (tunnelling guard); candidates 1.5 times deeper are not contacts at all.
+    corner_wedge: a free contact's wedge measured against both sides of each convex corner of
+        the partner segment (the min of their depths: continuous where P crosses the corner's
+        bisector; docs/model.md) instead of against the segment's own line, cut at the corner.
+        Off by default (a prototype: every corner-on-corner contact changes with it).
     """
 
     node_spacing: float | None = None
@@ -168,6 +172,7 @@ class ContactOptions:
     cell_capacity: int | None = None
     node_list_capacity: int = 16
     overlap_fraction: float = 0.2
+    corner_wedge: bool = False
 
     def __post_init__(self):
         if not (isinstance(self.overlap_fraction, (int, float)) and 0 < self.overlap_fraction <= 0.5):
@@ -640,6 +645,7 @@ class Model:
         m.inflate = max(m.detection, m.overlap_limit) + m.skin
         m.runaway_step = 0.1 * m.median_size
         m.slots = int(opt.slots_per_node)
+        m.corner_wedge = bool(opt.corner_wedge)
         m.node_list_capacity = int(opt.node_list_capacity)
 
         # grid layout

@@ -61,7 +61,65 @@ def law_struct(precision: str):
 
 
 @functools.cache
-def build(precision: str, bonded: bool, batched: bool = False, slots: int = 4, scatter: bool = True):
+def corner_wedge_func(precision: str):
+    """The corner-min wedge's integral and gradient coefficients (a wp.func of this precision),
+    for the law kernel and for its unit test."""
+    scalar = types_for(precision).scalar
+    vec4 = wp.types.vector(length=4, dtype=scalar)
+
+    @wp.func
+    def corner_wedge_terms(c: vec4, m: vec4, count: int, cap_line: int):
+        """The corner-min wedge (ContactOptions.corner_wedge; docs/model.md): d(s) = min over the
+        cap (slot 0: c[0], m[0] = 0, P's shallowest depth) and the lines 1..count of c_i + m_i s
+        (c_i P's depth below line i, c_i + m_i Q's), integrated over the half s in [0, 1/2].
+        Each function is the min on one interval (the min of linear functions is concave), found
+        directly; ties go to the lower index. Returns (a_p, a_q, u): the force on A at P is
+        sum_i a_p[i] n_i, at Q sum_i a_q[i] n_i (times k_n/2 and the half's segment length, as
+        wedge_forces), and u = int max(0, d)^2 ds."""
+        zero = scalar(0.0)
+        a_p = vec4(zero, zero, zero, zero)
+        a_q = vec4(zero, zero, zero, zero)
+        u = zero
+        for k in range(4):
+            if k <= count:
+                lo = zero
+                hi = scalar(0.5)
+                ok = int(1)
+                for j in range(4):
+                    if j <= count and j != k:
+                        dm = m[k] - m[j]
+                        dc = c[j] - c[k]
+                        if dm > zero:
+                            hi = wp.min(hi, dc / dm)
+                        elif dm < zero:
+                            lo = wp.max(lo, dc / dm)
+                        elif dc < zero or (dc == zero and j < k):
+                            ok = 0
+                if m[k] > zero:
+                    lo = wp.max(lo, -c[k] / m[k])
+                elif m[k] < zero:
+                    hi = wp.min(hi, -c[k] / m[k])
+                elif c[k] <= zero:
+                    ok = 0
+                if ok != 0 and hi > lo:
+                    h1 = hi - lo
+                    h2 = hi * hi - lo * lo
+                    h3 = hi * hi * hi - lo * lo * lo
+                    j0 = c[k] * h1 + m[k] * h2 / scalar(2.0)
+                    j1 = c[k] * h2 / scalar(2.0) + m[k] * h3 / scalar(3.0)
+                    u = u + c[k] * c[k] * h1 + c[k] * m[k] * h2 + m[k] * m[k] * h3 / scalar(3.0)
+                    if k == 0:
+                        a_p[cap_line] = a_p[cap_line] + scalar(2.0) * j0
+                    else:
+                        a_p[k] = a_p[k] + scalar(2.0) * (j0 - j1)
+                        a_q[k] = a_q[k] + scalar(2.0) * j1
+        return a_p, a_q, u
+    return corner_wedge_terms
+
+
+@functools.cache
+def build(precision: str, bonded: bool, batched: bool = False, slots: int = 4, scatter: bool = True,
+          corner: bool = False):
     """The law kernel of one variant; ``slots`` (contact slots per node) is compiled in, so the
     loops over a node's slots unroll (see narrowphase.build)."""
     SLOTS = int(slots)
@@ -156,6 +214,9 @@ def build(precision: str, bonded: bool, batched: bool = False, slots: int = 4, s
             fp_t = -half_k * dw_xp
             fq_t = -half_k * dw_xq
         return fp_n, fp_t, fq_n, fq_t
+
+    vec4 = wp.types.vector(length=4, dtype=scalar)
+    corner_wedge_terms = corner_wedge_func(precision)
 
     @wp.func
     def point_velocity(qd: vec3, arm: vec2):
@@ -403,6 +464,49 @@ def build(precision: str, bonded: bool, batched: bool = False, slots: int = 4, s
                             xi_b = xi_b + seg_length[s_prev]
                     fw_pn, fw_pt, fw_qn, fw_qt = wedge_forces(-gap, wp.dot(pq, n), wp.dot(pq, tang), xi_b,
                                                               len_b, len_q, scalar(0.5) * law.k_n)
+                    if wp.static(corner):
+                        # (ContactOptions.corner_wedge) The half's depth is the min over the
+                        # segment's line and the lines of its neighbours across convex ends, so it
+                        # is the same whichever side of a convex corner P projects on: no jump
+                        # where P crosses the corner's bisector (docs/model.md). A concave
+                        # vertex's candidate (its normal along V - P) keeps the rule above.
+                        n_seg = vec2(e_b[1], -e_b[0]) / seg_length[sb]
+                        if wp.dot(n_seg, n) > scalar(1.0) - scalar(1e-9):
+                            big = scalar(1e30)  # (a line that is never the min)
+                            p_b = cand_arm_b[slot] + gap * n  # P and Q from B's centroid
+                            q_b = p_b + pq
+                            cw = vec4(zero, wp.dot(frames_offset[sb] - p_b, n), big, big)
+                            mw = vec4(zero, wp.dot(frames_offset[sb] - q_b, n) - cw[1], zero, zero)
+                            n_next = n
+                            n_prev = n
+                            if seg_length[s_next] > zero:
+                                turn_c = e_b[0] * e_n[1] - e_b[1] * e_n[0]
+                                if turn_c > zero and not (wp.dot(e_b, e_n) > zero and
+                                                          turn_c <= scalar(1e-9) * seg_length[sb] * seg_length[s_next]):
+                                    n_next = vec2(e_n[1], -e_n[0]) / seg_length[s_next]
+                                    cw[2] = wp.dot(frames_offset[s_next] - p_b, n_next)
+                                    mw[2] = wp.dot(frames_offset[s_next] - q_b, n_next) - cw[2]
+                            if seg_length[s_prev] > zero:
+                                turn_c = e_p[0] * e_b[1] - e_p[1] * e_b[0]
+                                if turn_c > zero and not (wp.dot(e_b, e_p) > zero and
+                                                          turn_c <= scalar(1e-9) * seg_length[sb] * seg_length[s_prev]):
+                                    n_prev = vec2(e_p[1], -e_p[0]) / seg_length[s_prev]
+                                    cw[3] = wp.dot(frames_offset[s_prev] - p_b, n_prev)
+                                    mw[3] = wp.dot(frames_offset[s_prev] - q_b, n_prev) - cw[3]
+                            cap_line = int(1)
+                            if cw[2] < cw[cap_line]:
+                                cap_line = 2
+                            if cw[3] < cw[cap_line]:
+                                cap_line = 3
+                            cw[0] = cw[cap_line]
+                            a_p, a_q, u_w = corner_wedge_terms(cw, mw, 3, cap_line)
+                            hk = scalar(0.5) * law.k_n * len_q
+                            f_p = hk * (a_p[1] * n + a_p[2] * n_next + a_p[3] * n_prev)
+                            f_q = hk * (a_q[1] * n + a_q[2] * n_next + a_q[3] * n_prev)
+                            fw_pn = wp.dot(f_p, n)
+                            fw_pt = wp.dot(f_p, tang)
+                            fw_qn = wp.dot(f_q, n)
+                            fw_qt = wp.dot(f_q, tang)
                 sigma_w = zero  # the wedge's normal force per unit L_c, for the Coulomb cap
                 if lc > zero:  # (a zero length: a node between inactive seam edges of a wall)
                     sigma_w = (fw_pn + fw_qn) / lc
@@ -430,7 +534,17 @@ def build(precision: str, bonded: bool, batched: bool = False, slots: int = 4, s
             history_wedge[slot] = wedge
             if wp.static(scatter):
                 if active != 0:
-                    scatter_pair_force(body_f, a, b, (fn + fw_pn) * n - (ft - fw_pt) * tang, arm_ca, arm_b)
+                    if wp.static(corner):
+                        # the wedge's force at P itself (on A, and at the same point on B), not at
+                        # the contact point midway to P's projection: the corner wedge's force
+                        # is not along n, and moved along n it would carry a torque that no
+                        # potential gives, one that turns with n where P crosses the bisector
+                        scatter_pair_force(body_f, a, b, fn * n - ft * tang, arm_ca, arm_b)
+                        if fw_pn != zero or fw_pt != zero:
+                            scatter_pair_force(body_f, a, b, fw_pn * n + fw_pt * tang, arm_a,
+                                               cand_arm_b[slot] + gap * n)
+                    else:
+                        scatter_pair_force(body_f, a, b, (fn + fw_pn) * n - (ft - fw_pt) * tang, arm_ca, arm_b)
                     if fw_qn != zero or fw_qt != zero:  # (most wedges end before Q's side of B)
                         # at Q itself on A, and at the same point on B (its arm from P's projection)
                         arm_q = frames_offset[node_q]
@@ -445,7 +559,8 @@ def launch(model, state, dt, record: bool = False, scatter: bool = True) -> list
     the time step of each world, s (a device array). ``scatter=False`` compiles the force
     pair's atomics out, for benchmarks/stage_times.py's bound on what removing them could save
     (#14's per-body gather lever): its forces are wrong, never step a run with it."""
-    kern = build(model.precision, model.bonded, model.n_worlds > 1, model.slots, scatter)
+    kern = build(model.precision, model.bonded, model.n_worlds > 1, model.slots, scatter,
+                 getattr(model, "corner_wedge", False))
     c = state.contacts
     inputs = [model.data.contour, model.data.bodies, state.bonds_data(), model.data.laws, dt,
               state.body_data(), state.frames_data(), c.candidates_data(), c.slots_data(), state.log_data(),

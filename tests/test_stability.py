@@ -741,3 +741,26 @@ def test_long_run_without_damping_does_not_gain_energy(device, scene):
         assert record.max() < 1.005
     else:
         assert abs(energy_drift(record)) < 5e-3
+
+
+def test_the_corner_wedge_prototype_takes_most_of_the_flank_landings_jump(device):
+    """ContactOptions.corner_wedge (a prototype, off by default): the wedge measured against both
+    sides of the partner's convex corner has no jump where the wall's root node crosses the
+    square's bisector (tests/test_wedge_corner_design.py), so the landing over the flank, whose
+    +0.35 % at dt_safety 0.0125 was that jump's work (docs/model.md), keeps its energy to well
+    under half of that. The prototype does not remove every jump of this landing: at tilt 0 it
+    leaves +0.15 %, not shrinking with dt (docs/model.md)."""
+    from gouge_warp.model import ContactOptions
+
+    errors = []
+    for corner in (False, True):
+        b = ModelBuilder()
+        b.add_body(_into_tooth_root(-0.02 * A, -0.05), velocity=(0.0, -100.0), name="projectile")
+        b.add_wall(_tooth_wall(), name="target")
+        model, sim, state, control = make(b, device, dt_safety=0.0125, gamma=0.0, mu_p=0.0,
+                                          options=ContactOptions(corner_wedge=corner))
+        e0 = kinetic_energy(model, state)
+        sim.run(state, control, int(1600 * 0.7 / 0.0125))
+        assert not state.contacts.slot_fn.numpy().any()  # the bounce is over
+        errors.append(abs(kinetic_energy(model, state) / e0 - 1.0))
+    assert errors[1] < 0.5 * errors[0]
