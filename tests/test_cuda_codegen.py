@@ -25,6 +25,11 @@ def _variants():
         kernels += list(integrate.build(precision, periodic, batched))
     for precision, bonded, batched in itertools.product(("float64", "float32"), (False, True), (False, True)):
         kernels.append(contact_law.build(precision, bonded, batched))
+    # the prototype wedge across convex corners (ContactOptions.corner_wedge), and the law
+    # without its atomics that stage_times.py --law-bound times
+    for precision, bonded in itertools.product(("float64", "float32"), (False, True)):
+        kernels.append(contact_law.build(precision, bonded, False, 4, True, True))
+    kernels.append(contact_law.build("float64", True, False, 4, False))
     return kernels
 
 
