@@ -46,7 +46,9 @@
 #      with each SET_rK="--set sample_file=/tmp/samples/oedometer_seed0.npz --set overlap_fraction=0.4"):
 #      the spread that CUDA's atomics alone give at 6 %, against the 8.0 MPa between samples (a sweep
 #      cannot do it: cases that differ only in run control have one key);
-#   4. the narrowphase lever (a thread per node-list entry), if built, with stage_times before and after.
+#   4. the corner-wedge prototype's CUDA cases (TEST_FILES="tests/test_wedge_corner_design.py
+#      tests/test_stability.py" ... with -k "cuda and (corner or wedge)");
+#   5. the narrowphase lever (a thread per node-list entry), if built, with stage_times before and after.
 # Costs measured on an H100
 # (RESULTS.md): shear reference 24 min (1430 s under 2bde70f's law; ~15 min under the first law),
 # oedometer ~4 min, Brazilian at 1 mm/s ~14 min (both the first law's), each alone; 30 device minutes hold the shear reference with a
