@@ -219,6 +219,30 @@ def build(precision: str, bonded: bool, batched: bool = False, slots: int = 4, s
     corner_wedge_terms = corner_wedge_func(precision)
 
     @wp.func
+    def convex_neighbour_line(e_first: vec2, e_second: vec2, len_first: scalar, len_second: scalar,
+                              neighbour: int, x_line: vec2, p_b: vec2, q_b: vec2, n_default: vec2, big: scalar):
+        """For the corner wedge: where two consecutive segments of B (edges e_first then e_second)
+        meet at a convex corner, the outward normal of the neighbour's line (``neighbour`` 2: the
+        second edge, after the candidate's segment; 1: the first, before it; through x_line, m
+        from B's centroid) and P's and Q's depths below it as (c, m): c at P, c + m at Q. Any
+        other corner (concave, collinear, a zero-length seam edge) gives a line that is never
+        the min (c = big)."""
+        zero = scalar(0.0)
+        normal = n_default
+        c = big
+        m = zero
+        if len_first > zero and len_second > zero:
+            turn = e_first[0] * e_second[1] - e_first[1] * e_second[0]
+            if turn > zero and not (wp.dot(e_first, e_second) > zero and turn <= scalar(1e-9) * len_first * len_second):
+                if neighbour == 2:
+                    normal = vec2(e_second[1], -e_second[0]) / len_second
+                else:
+                    normal = vec2(e_first[1], -e_first[0]) / len_first
+                c = wp.dot(x_line - p_b, normal)
+                m = wp.dot(x_line - q_b, normal) - c
+        return normal, c, m
+
+    @wp.func
     def point_velocity(qd: vec3, arm: vec2):
         """Velocity of the body point at ``arm`` from the centroid, m/s."""
         return vec2(qd[0] - qd[2] * arm[1], qd[1] + qd[2] * arm[0])
@@ -477,22 +501,17 @@ def build(precision: str, bonded: bool, batched: bool = False, slots: int = 4, s
                             q_b = p_b + pq
                             cw = vec4(zero, wp.dot(frames_offset[sb] - p_b, n), big, big)
                             mw = vec4(zero, wp.dot(frames_offset[sb] - q_b, n) - cw[1], zero, zero)
-                            n_next = n
-                            n_prev = n
-                            if seg_length[s_next] > zero:
-                                turn_c = e_b[0] * e_n[1] - e_b[1] * e_n[0]
-                                if turn_c > zero and not (wp.dot(e_b, e_n) > zero and
-                                                          turn_c <= scalar(1e-9) * seg_length[sb] * seg_length[s_next]):
-                                    n_next = vec2(e_n[1], -e_n[0]) / seg_length[s_next]
-                                    cw[2] = wp.dot(frames_offset[s_next] - p_b, n_next)
-                                    mw[2] = wp.dot(frames_offset[s_next] - q_b, n_next) - cw[2]
-                            if seg_length[s_prev] > zero:
-                                turn_c = e_p[0] * e_b[1] - e_p[1] * e_b[0]
-                                if turn_c > zero and not (wp.dot(e_b, e_p) > zero and
-                                                          turn_c <= scalar(1e-9) * seg_length[sb] * seg_length[s_prev]):
-                                    n_prev = vec2(e_p[1], -e_p[0]) / seg_length[s_prev]
-                                    cw[3] = wp.dot(frames_offset[s_prev] - p_b, n_prev)
-                                    mw[3] = wp.dot(frames_offset[s_prev] - q_b, n_prev) - cw[3]
+                            # (the next side follows sb, the previous side precedes it)
+                            n_next, c_next, m_next = convex_neighbour_line(e_b, e_n, seg_length[sb],
+                                                                           seg_length[s_next], 2, frames_offset[s_next],
+                                                                           p_b, q_b, n, big)
+                            n_prev, c_prev, m_prev = convex_neighbour_line(e_p, e_b, seg_length[s_prev],
+                                                                           seg_length[sb], 1, frames_offset[s_prev],
+                                                                           p_b, q_b, n, big)
+                            cw[2] = c_next
+                            mw[2] = m_next
+                            cw[3] = c_prev
+                            mw[3] = m_prev
                             cap_line = int(1)
                             if cw[2] < cw[cap_line]:
                                 cap_line = 2
