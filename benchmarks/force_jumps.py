@@ -28,8 +28,6 @@ from test_stability import A, _into_tooth_root, _tooth_wall  # noqa: E402
 
 from gouge_warp.model import ContactOptions, ModelBuilder  # noqa: E402
 
-OPTIONS = ContactOptions()  # --corner-wedge: ContactOptions(corner_wedge=True), the prototype
-
 
 def slots_now(model, state) -> dict:
     """Every occupied candidate slot: (node, partner) -> (segment, gap, normal, normal force)."""
@@ -49,12 +47,11 @@ def main() -> int:
     ap.add_argument("--corner-wedge", action="store_true",
                     help="the prototype wedge against both sides of a convex corner (ContactOptions.corner_wedge)")
     args = ap.parse_args()
-    global OPTIONS
-    OPTIONS = ContactOptions(corner_wedge=args.corner_wedge)
     b = ModelBuilder()
     b.add_body(_into_tooth_root(args.offset * A, args.tilt), velocity=(0.0, -100.0), name="projectile")
     b.add_wall(_tooth_wall(), name="target")
-    model, sim, state, control = make(b, "cpu", dt_safety=args.dt_safety, gamma=0.0, mu_p=0.0, options=OPTIONS)
+    model, sim, state, control = make(b, "cpu", dt_safety=args.dt_safety, gamma=0.0, mu_p=0.0,
+                                      options=ContactOptions(corner_wedge=args.corner_wedge))
     e0 = kinetic_energy(model, state)
     jumps, f_prev, s_prev = [], None, None
     for k in range(int(1600 * 0.7 / args.dt_safety)):  # (the landing's duration at any step)

@@ -97,7 +97,7 @@ def report(label: str, model, sim, state, control, args, n: int | None = None, g
     n = model.n_bodies if n is None else n
     sim.run(state, control, args.steps)
     times = {}
-    for name, cmds in stage_commands(model, sim, state, control, getattr(args, "law_bound", False)).items():
+    for name, cmds in stage_commands(model, sim, state, control, args.law_bound).items():
         wp.synchronize_device(model.device)
         t0 = time.perf_counter()
         for _ in range(args.repeats):

@@ -29,16 +29,15 @@ from test_stability import A, _into_tooth_root, _tooth_wall  # noqa: E402
 
 from gouge_warp.model import ContactOptions, ModelBuilder  # noqa: E402
 
-OPTIONS = ContactOptions()  # --corner-wedge: ContactOptions(corner_wedge=True), the prototype
 
-
-def landing(offset: float, tilt: float, dt_safety: float, duration_steps_at_07: int = 1600) -> tuple[float, float]:
+def landing(offset: float, tilt: float, dt_safety: float, duration_steps_at_07: int = 1600,
+            options: ContactOptions | None = None) -> tuple[float, float]:
     """Final KE/E0 - 1 and the deepest uncontacted vertex inside the wall (m)."""
     target = _tooth_wall()
     b = ModelBuilder()
     b.add_body(_into_tooth_root(offset * A, tilt), velocity=(0.0, -100.0), name="projectile")
     b.add_wall(target, name="target")
-    model, sim, state, control = make(b, "cpu", dt_safety=dt_safety, gamma=0.0, mu_p=0.0, options=OPTIONS)
+    model, sim, state, control = make(b, "cpu", dt_safety=dt_safety, gamma=0.0, mu_p=0.0, options=options)
     e0 = kinetic_energy(model, state)
     wall, slots = shapely.Polygon(target), model.slots
     deepest = 0.0
@@ -62,14 +61,14 @@ def main() -> int:
     ap.add_argument("--corner-wedge", action="store_true",
                     help="the prototype wedge against both sides of a convex corner (ContactOptions.corner_wedge)")
     args = ap.parse_args()
-    global OPTIONS
-    OPTIONS = ContactOptions(corner_wedge=args.corner_wedge)
+    options = ContactOptions(corner_wedge=args.corner_wedge)
     print("| offset (A), tilt (rad) | " + " | ".join(f"KE/E0 - 1 at dt_safety {d:g} (deepest uncontacted, m)"
                                                       for d in args.dt_safety) + " |")
     print("| --- |" + " --- |" * len(args.dt_safety))
     for offset in args.offsets:
         for tilt in args.tilts:
-            cells = [f"{100 * e:+.2f} % ({d:.1e})" for e, d in (landing(offset, tilt, x) for x in args.dt_safety)]
+            runs = (landing(offset, tilt, x, options=options) for x in args.dt_safety)
+            cells = [f"{100 * e:+.2f} % ({d:.1e})" for e, d in runs]
             print(f"| {offset:g}, {tilt:g} | " + " | ".join(cells) + " |", flush=True)
     return 0
 

@@ -486,14 +486,12 @@ def build(precision: str, bonded: bool, batched: bool = False, slots: int = 4, s
                                              and wp.abs(turn_p) <= scalar(1e-9) * len_b * seg_length[s_prev]):
                             len_b = len_b + seg_length[s_prev]
                             xi_b = xi_b + seg_length[s_prev]
-                    fw_pn, fw_pt, fw_qn, fw_qt = wedge_forces(-gap, wp.dot(pq, n), wp.dot(pq, tang), xi_b,
-                                                              len_b, len_q, scalar(0.5) * law.k_n)
                     if wp.static(corner):
                         # (ContactOptions.corner_wedge) The half's depth is the min over the
                         # segment's line and the lines of its neighbours across convex ends, so it
                         # is the same whichever side of a convex corner P projects on: no jump
                         # where P crosses the corner's bisector (docs/model.md). A concave
-                        # vertex's candidate (its normal along V - P) keeps the rule above.
+                        # vertex's candidate (its normal along V - P) keeps the one-line rule.
                         n_seg = vec2(e_b[1], -e_b[0]) / seg_length[sb]
                         if wp.dot(n_seg, n) > scalar(1.0) - scalar(1e-9):
                             big = scalar(1e30)  # (a line that is never the min)
@@ -518,7 +516,7 @@ def build(precision: str, bonded: bool, batched: bool = False, slots: int = 4, s
                             if cw[3] < cw[cap_line]:
                                 cap_line = 3
                             cw[0] = cw[cap_line]
-                            a_p, a_q, u_w = corner_wedge_terms(cw, mw, 3, cap_line)
+                            a_p, a_q, u_w = corner_wedge_terms(cw, mw, 3, cap_line)  # (u_w: for the tests)
                             hk = scalar(0.5) * law.k_n * len_q
                             f_p = hk * (a_p[1] * n + a_p[2] * n_next + a_p[3] * n_prev)
                             f_q = hk * (a_q[1] * n + a_q[2] * n_next + a_q[3] * n_prev)
@@ -526,6 +524,12 @@ def build(precision: str, bonded: bool, batched: bool = False, slots: int = 4, s
                             fw_pt = wp.dot(f_p, tang)
                             fw_qn = wp.dot(f_q, n)
                             fw_qt = wp.dot(f_q, tang)
+                        else:  # (a concave vertex's candidate: the rule below)
+                            fw_pn, fw_pt, fw_qn, fw_qt = wedge_forces(-gap, wp.dot(pq, n), wp.dot(pq, tang), xi_b,
+                                                                      len_b, len_q, scalar(0.5) * law.k_n)
+                    else:
+                        fw_pn, fw_pt, fw_qn, fw_qt = wedge_forces(-gap, wp.dot(pq, n), wp.dot(pq, tang), xi_b,
+                                                                  len_b, len_q, scalar(0.5) * law.k_n)
                 sigma_w = zero  # the wedge's normal force per unit L_c, for the Coulomb cap
                 if lc > zero:  # (a zero length: a node between inactive seam edges of a wall)
                     sigma_w = (fw_pn + fw_qn) / lc
